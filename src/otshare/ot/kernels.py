@@ -1,0 +1,184 @@
+"""JAX kernels of the OT distances, jittable, for use inside training steps and on GPU.
+
+Where each kernel should run is a measured choice (``benchmarks/ot_kernels.py``):
+
+* **Sliced distance.** XLA's CPU sort is slow at training sizes (sorting 50 rows of 256 floats
+  inside ``jax.jit`` took ~1.8 ms on the 2-core development machine, NumPy ~0.03 ms), so on CPU the
+  training path computes the sliced distance on host with
+  :func:`otshare.ot.sliced_wasserstein_sorted`, where the replay batches already are (they are
+  sampled from host NumPy buffers), and passes the resulting weight into the jitted update. On a
+  GPU, where sort is fast and the batch may already live on device, :func:`sliced_wasserstein_jax`
+  runs inside the jitted step. :func:`sliced_backend` picks between them.
+* **Sinkhorn.** :func:`sinkhorn_log_jax` is a log-domain Sinkhorn loop (``lax.while_loop``) that XLA
+  fuses well on CPU and GPU; the user-facing :func:`otshare.ot.sinkhorn` runs the same kernel in
+  float64.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax.scipy.special import logsumexp
+
+__all__ = [
+    "SinkhornOutput",
+    "cost_matrix_jax",
+    "sinkhorn_log_jax",
+    "sinkhorn_distance_jax",
+    "sliced_wasserstein_jax",
+    "sliced_backend",
+]
+
+
+def sliced_wasserstein_jax(
+    x: jax.Array, y: jax.Array, directions: jax.Array, p: float = 1.0
+) -> jax.Array:
+    r"""Sort-and-match sliced distance of two equal-size uniform sets (thesis Algorithm 5).
+
+    .. math::
+        SW_p = \Big(\frac{1}{L n}\sum_{l, i} |(\theta_l^T x)_{(i)} - (\theta_l^T y)_{(i)}|^p\Big)^{1/p}
+
+    Same quantity as :func:`otshare.ot.sliced_wasserstein_sorted`; jittable and differentiable.
+
+    Parameters
+    ----------
+    x, y : Array, shape (n, d)
+    directions : Array, shape (d, L)
+        Unit columns.
+    p : float
+        Order (static under jit if it changes between calls).
+    """
+    px = jnp.sort(x @ directions, axis=0)
+    py = jnp.sort(y @ directions, axis=0)
+    cost = jnp.mean(jnp.abs(px - py) ** p)
+    return cost ** (1.0 / p)
+
+
+def sliced_backend() -> str:
+    """``"jax"`` where the default JAX device is an accelerator, else ``"numpy"`` (host kernel)."""
+    return "numpy" if jax.default_backend() == "cpu" else "jax"
+
+
+def cost_matrix_jax(x: jax.Array, y: jax.Array, metric: str = "euclidean", p: float = 1.0):
+    """Ground cost ``d(x_i, y_j) ** p`` in JAX for ``euclidean``, ``sqeuclidean`` or ``cityblock``."""
+    if metric == "cityblock":
+        m = jnp.sum(jnp.abs(x[:, None, :] - y[None, :, :]), axis=-1)
+    else:
+        sq = (
+            jnp.sum(x * x, axis=1)[:, None]
+            + jnp.sum(y * y, axis=1)[None, :]
+            - 2.0 * (x @ y.T)
+        )
+        sq = jnp.maximum(sq, 0.0)
+        if metric == "sqeuclidean":
+            m = sq
+        elif metric == "euclidean":
+            m = jnp.sqrt(sq)
+        else:
+            raise ValueError(f"metric must be euclidean, sqeuclidean or cityblock; got {metric!r}")
+    return m if p == 1 else m**p
+
+
+class SinkhornOutput(NamedTuple):
+    """What :func:`sinkhorn_log_jax` returns (all JAX arrays)."""
+
+    value: jax.Array  # <P, M>, the thesis's Sinkhorn distance
+    plan: jax.Array  # (n, m) entropic plan P
+    f: jax.Array  # (n,) dual potential
+    g: jax.Array  # (m,) dual potential
+    iterations: jax.Array  # int32
+    error: jax.Array  # L1 row-marginal error ||P 1 - a||_1 at exit (columns are exact)
+
+
+class _LoopState(NamedTuple):
+    f: jax.Array
+    g: jax.Array
+    error: jax.Array
+    it: jax.Array
+
+
+@partial(jax.jit, static_argnames=("max_iter",))
+def sinkhorn_log_jax(
+    cost: jax.Array,
+    log_a: jax.Array,
+    log_b: jax.Array,
+    reg: float | jax.Array,
+    tol: float | jax.Array = 1e-6,
+    max_iter: int = 1000,
+) -> SinkhornOutput:
+    r"""Log-domain Sinkhorn iterations for the entropic plan with kernel :math:`K = e^{-M/\varepsilon}`.
+
+    The plan is :math:`P_{ij} = \exp((f_i + g_j - M_{ij})/\varepsilon)`, and the potentials are
+    updated in turn so that its rows, then its columns, match the marginals:
+
+    .. math::
+        f_i \leftarrow \varepsilon \log a_i - \varepsilon\,\mathrm{LSE}_j\big((g_j - M_{ij})/\varepsilon\big),
+        \qquad
+        g_j \leftarrow \varepsilon \log b_j - \varepsilon\,\mathrm{LSE}_i\big((f_i - M_{ij})/\varepsilon\big)
+
+    which is Algorithm 4 (:math:`u = a / K v`, :math:`v = b / K^T u`) with
+    :math:`u = e^{f/\varepsilon}`, :math:`v = e^{g/\varepsilon}`, computed with log-sum-exp so that
+    no entry of ``K`` underflows: it stays finite for any ``reg > 0`` (the thesis's direct scaling
+    gave NaN at ``reg = 0.1``). Stops when :math:`\|P1 - a\|_1 \le` ``tol`` or after ``max_iter``
+    iterations.
+
+    Parameters
+    ----------
+    cost : Array, shape (n, m)
+        Ground cost ``M``.
+    log_a : Array, shape (n,)
+        Log weights (all finite: drop zero-weight points first).
+    log_b : Array, shape (m,)
+    reg : float
+        Entropic regularisation :math:`\varepsilon > 0` (the thesis's :math:`\lambda`).
+    tol : float
+        Stopping threshold on the row-marginal L1 error.
+    max_iter : int
+        Iteration cap (static).
+    """
+    reg = jnp.asarray(reg, cost.dtype)
+    tol = jnp.asarray(tol, cost.dtype)
+
+    def update_f(g):
+        return reg * log_a - reg * logsumexp((g[None, :] - cost) / reg, axis=1)
+
+    def update_g(f):
+        return reg * log_b - reg * logsumexp((f[:, None] - cost) / reg, axis=0)
+
+    def row_error(f, g):
+        log_rows = logsumexp((f[:, None] + g[None, :] - cost) / reg, axis=1)
+        return jnp.sum(jnp.abs(jnp.exp(log_rows) - jnp.exp(log_a)))
+
+    def cond(s: _LoopState):
+        return (s.it < max_iter) & (s.error > tol)
+
+    def body(s: _LoopState):
+        f = update_f(s.g)
+        g = update_g(f)
+        return _LoopState(f, g, row_error(f, g), s.it + 1)
+
+    g0 = jnp.zeros_like(log_b)
+    init = _LoopState(jnp.zeros_like(log_a), g0, jnp.asarray(jnp.inf, cost.dtype), jnp.int32(0))
+    s = jax.lax.while_loop(cond, body, init)
+    plan = jnp.exp((s.f[:, None] + s.g[None, :] - cost) / reg)
+    return SinkhornOutput(jnp.sum(plan * cost), plan, s.f, s.g, s.it, s.error)
+
+
+@partial(jax.jit, static_argnames=("metric", "max_iter"))
+def sinkhorn_distance_jax(
+    x: jax.Array,
+    y: jax.Array,
+    reg: float | jax.Array,
+    metric: str = "euclidean",
+    tol: float | jax.Array = 1e-6,
+    max_iter: int = 1000,
+) -> jax.Array:
+    """Sinkhorn distance ``<P, M>`` of two uniformly weighted sets, for use inside training steps."""
+    cost = cost_matrix_jax(x, y, metric)
+    n, m = x.shape[0], y.shape[0]
+    log_a = jnp.full((n,), -jnp.log(n), cost.dtype)
+    log_b = jnp.full((m,), -jnp.log(m), cost.dtype)
+    return sinkhorn_log_jax(cost, log_a, log_b, reg, tol, max_iter).value
