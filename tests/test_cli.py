@@ -1,0 +1,52 @@
+"""The otshare command line, end to end, as a user runs it."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "otshare.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_help_explains_every_command():
+    out = run("--help")
+    assert out.returncode == 0
+    assert "toy" in out.stdout
+    sub = run("toy", "--help")
+    assert sub.returncode == 0 and "--json" in sub.stdout and "Table 4.1" in sub.stdout
+
+
+def test_toy_json_has_every_pair_and_metric():
+    out = run("toy", "--json", "--n-projections", "500")
+    assert out.returncode == 0, out.stderr
+    rows = json.loads(out.stdout)
+    assert [r["pair"] for r in rows] == ["1-2", "1-3", "1-1"]
+    assert rows[0]["ours"]["WD"] == pytest.approx(3.2)
+    assert set(rows[0]["thesis"]) == set(rows[0]["ours"])
+
+
+def test_toy_table_prints_thesis_values_beside_ours():
+    out = run("toy", "--n-projections", "500")
+    assert out.returncode == 0, out.stderr
+    assert "3.256199" in out.stdout and "rel. diff" in out.stdout
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (("toy", "--bogus"), "Unrecognized options"),
+        (("toy", "--n-projections", "abc"), "--n-projections"),
+        (("nope",), "Unrecognized"),
+        (("toy", "--n-projections", "0"), "n_projections must be an integer >= 1"),
+    ],
+)
+def test_user_mistakes_exit_nonzero_without_traceback(args, needle):
+    out = run(*args)
+    assert out.returncode != 0
+    assert needle in out.stderr + out.stdout
+    assert "Traceback" not in out.stderr
