@@ -1,0 +1,83 @@
+"""See a task before training on it: a frame of the room next to a random policy's visitation."""
+
+from __future__ import annotations
+
+import pathlib
+from typing import Any
+
+import gymnasium as gym
+from matplotlib.figure import Figure
+
+from otshare.envs import NAMESPACE, registered_ids
+from otshare.envs.visitation import draw_heatmap, random_policy, state_visitation
+
+__all__ = ["preview", "resolve_task"]
+
+
+def resolve_task(task: str) -> str:
+    """Return the registered ``OTShare/`` id for ``task``; the namespace prefix may be left out.
+
+    Raises
+    ------
+    ValueError
+        If ``task`` is not a registered ``OTShare/`` id; the message lists them.
+    """
+    ids = registered_ids()
+    for candidate in (task, f"{NAMESPACE}/{task}"):
+        if candidate in ids:
+            return candidate
+    raise ValueError(f"task={task!r} is not a registered otshare task; allowed: {', '.join(ids)}")
+
+
+def preview(task: str, episodes: int, seed: int, out: pathlib.Path, **task_kwargs: Any) -> pathlib.Path:
+    """Render ``task`` and a uniform random policy's state visitation into one PNG.
+
+    Parameters
+    ----------
+    task : str
+        A registered ``OTShare/`` id (``"OTShare/EmptyRoom-TopLeft-v0"`` or ``"EmptyRoom-TopLeft-v0"``).
+    episodes : int
+        Episodes of the random policy, >= 1.
+    seed : int
+        Seeds the room frame, the first episode and the random policy.
+    out : pathlib.Path
+        The PNG to write; parent folders are created.
+    **task_kwargs
+        Passed to ``gymnasium.make`` (e.g. ``size=9``, ``n_goals=4``, ``target_color="blue"``).
+
+    Returns
+    -------
+    pathlib.Path
+        ``out``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown task (the message lists the registered ids), ``episodes < 1``, or invalid
+        task arguments.
+    """
+    env_id = resolve_task(task)
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1")
+    env = gym.make(env_id, render_mode="rgb_array", **task_kwargs)
+    try:
+        env.reset(seed=seed)
+        frame = env.render()
+        policy = random_policy(env.action_space, seed=seed)
+        visitation = state_visitation(env, policy, episodes, seed=seed)
+    finally:
+        env.close()
+    fig = Figure(figsize=(7.0, 3.8), layout="constrained")
+    ax_room, ax_heat = fig.subplots(1, 2)
+    ax_room.imshow(frame)
+    ax_room.set_axis_off()
+    ax_room.set_title(env_id, fontsize=9)
+    image = draw_heatmap(
+        ax_heat, visitation,
+        f"random policy, {episodes} episodes\nmean return {visitation.episode_returns.mean():.3f}",
+    )
+    fig.colorbar(image, ax=ax_heat, shrink=0.8)
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    return out
