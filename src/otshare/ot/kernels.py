@@ -94,8 +94,9 @@ class SinkhornOutput(NamedTuple):
 
 
 class _LoopState(NamedTuple):
-    f: jax.Array
+    f: jax.Array  # potentials of the current pair (g = update_g(f): columns exact)
     g: jax.Array
+    f_next: jax.Array  # update_f(g), which gives the pair's row error for free
     error: jax.Array
     it: jax.Array
 
@@ -123,7 +124,9 @@ def sinkhorn_log_jax(
     :math:`u = e^{f/\varepsilon}`, :math:`v = e^{g/\varepsilon}`, computed with log-sum-exp so that
     no entry of ``K`` underflows: it stays finite for any ``reg > 0`` (the thesis's direct scaling
     gave NaN at ``reg = 0.1``). Stops when :math:`\|P1 - a\|_1 \le` ``tol`` or after ``max_iter``
-    iterations.
+    iterations (at least one). The row error of a pair is read off the next half-step
+    (:math:`P1 = a\, e^{(f - f')/\varepsilon}` with :math:`f'` the next ``f``), so an iteration
+    costs two log-sum-exps, not three.
 
     Parameters
     ----------
@@ -141,29 +144,33 @@ def sinkhorn_log_jax(
     """
     reg = jnp.asarray(reg, cost.dtype)
     tol = jnp.asarray(tol, cost.dtype)
+    neg_cost = -cost / reg  # log K, computed once
 
     def update_f(g):
-        return reg * log_a - reg * logsumexp((g[None, :] - cost) / reg, axis=1)
+        return reg * log_a - reg * logsumexp(g[None, :] / reg + neg_cost, axis=1)
 
     def update_g(f):
-        return reg * log_b - reg * logsumexp((f[:, None] - cost) / reg, axis=0)
+        return reg * log_b - reg * logsumexp(f[:, None] / reg + neg_cost, axis=0)
 
-    def row_error(f, g):
-        log_rows = logsumexp((f[:, None] + g[None, :] - cost) / reg, axis=1)
-        return jnp.sum(jnp.abs(jnp.exp(log_rows) - jnp.exp(log_a)))
+    def row_error(f, f_next):
+        # Rows of P(f, g) are a * exp((f - f_next) / reg) with f_next = update_f(g): the error of a
+        # pair comes free with the next half-step, so an iteration costs two log-sum-exps, not three.
+        return jnp.sum(jnp.exp(log_a) * jnp.abs(jnp.expm1((f - f_next) / reg)))
 
     def cond(s: _LoopState):
         return (s.it < max_iter) & (s.error > tol)
 
     def body(s: _LoopState):
-        f = update_f(s.g)
-        g = update_g(f)
-        return _LoopState(f, g, row_error(f, g), s.it + 1)
+        g = update_g(s.f_next)
+        f_next = update_f(g)
+        return _LoopState(s.f_next, g, f_next, row_error(s.f_next, f_next), s.it + 1)
 
-    g0 = jnp.zeros_like(log_b)
-    init = _LoopState(jnp.zeros_like(log_a), g0, jnp.asarray(jnp.inf, cost.dtype), jnp.int32(0))
+    f1 = update_f(jnp.zeros_like(log_b))
+    g1 = update_g(f1)
+    f2 = update_f(g1)
+    init = _LoopState(f1, g1, f2, row_error(f1, f2), jnp.int32(1))
     s = jax.lax.while_loop(cond, body, init)
-    plan = jnp.exp((s.f[:, None] + s.g[None, :] - cost) / reg)
+    plan = jnp.exp((s.f[:, None] + s.g[None, :]) / reg + neg_cost)
     return SinkhornOutput(jnp.sum(plan * cost), plan, s.f, s.g, s.it, s.error)
 
 

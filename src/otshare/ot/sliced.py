@@ -36,7 +36,11 @@ def random_directions(
     (2, 3)
     """
     rng = np.random.default_rng(seed)
-    theta = rng.standard_normal((d, check_count(n_projections, "n_projections")))
+    shape = (d, check_count(n_projections, "n_projections"))
+    # float32 draws directly in float32: on the training path drawing float64 normals and casting
+    # them took most of the sliced distance's time (benchmarks/ot_kernels.py).
+    draw_dtype = np.float32 if np.dtype(dtype) == np.float32 else np.float64
+    theta = rng.standard_normal(shape, dtype=draw_dtype)
     theta /= np.linalg.norm(theta, axis=0, keepdims=True)
     return theta.astype(dtype, copy=False)
 
