@@ -8,30 +8,40 @@ exit status 2; neither prints a traceback.
 
 from __future__ import annotations
 
+import dataclasses
 import json as json_module
 import sys
-from typing import Callable
+import time
+from pathlib import Path
+from typing import Annotated, Optional, Union
 
 import tyro
 
 from otshare import __version__
+from otshare.config import TrainConfig
 
 
-def toy(json: bool = False, n_projections: int = 20_000, seed: int = 0) -> None:
+@dataclasses.dataclass(frozen=True)
+class Toy:
     """Thesis Table 4.1: WD, SWD and Sinkhorn (reg 0.1, 1, 10) between the toy agents 1-2, 1-3, 1-1.
 
     Builds the three grid agents' state distributions exactly (thesis Fig. 4.1) and prints our
     values beside the thesis's with the relative difference.
-
-    Args:
-        json: Print the table as JSON instead of a formatted table.
-        n_projections: Random directions for the SWD column (Monte-Carlo error ~0.3% at 20000).
-        seed: Seed of the SWD directions.
     """
+
+    json: bool = False
+    """Print the table as JSON instead of a formatted table."""
+    n_projections: int = 20_000
+    """Random directions for the SWD column (Monte-Carlo error ~0.2% at 20000)."""
+    seed: int = 0
+    """Seed of the SWD directions."""
+
+
+def run_toy(args: Toy) -> None:
     from otshare.ot.toy import COLUMNS, toy_table
 
-    rows = toy_table(n_projections=n_projections, seed=seed)
-    if json:
+    rows = toy_table(n_projections=args.n_projections, seed=args.seed)
+    if args.json:
         print(json_module.dumps([r.as_dict() for r in rows], indent=2))
         return
     from rich.console import Console
@@ -60,19 +70,132 @@ def toy(json: bool = False, n_projections: int = 20_000, seed: int = 0) -> None:
     )
 
 
-COMMANDS: dict[str, Callable[..., None]] = {"toy": toy}
+
+@dataclasses.dataclass(frozen=True)
+class Train:
+    """Train one agent per task side by side, sharing replay experience (thesis Algorithm 6).
+
+    Without --out the run goes to runs/<date>-<time>-<sharing>-s<seed>. Flags given with --preset
+    override the preset's values; --resume RUN_DIR continues a killed run with its saved config.
+    """
+
+    config: Annotated[TrainConfig, tyro.conf.arg(name="")]
+    out: Optional[Path] = None
+    """Run directory to create (config.json, manifest.json, metrics.csv, sharing.csv, checkpoint.pkl)."""
+    preset: Optional[str] = None
+    """Named preset giving the defaults: corner-ppo, left-right, multicolor-2, multicolor-4, multicolor-6, tiny."""
+    config_file: Optional[Path] = None
+    """A config.json (e.g. an earlier run's) giving the defaults; flags override it."""
+    resume: Optional[Path] = None
+    """Continue the run in this directory from its last checkpoint (no other flags)."""
+    save_config: Optional[Path] = None
+    """Write the resolved config to this JSON file and exit without training."""
+    quiet: bool = False
+    """No progress display."""
+
+
+def _default_run_dir(config: TrainConfig) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{stamp}-{config.algo}-{config.sharing}-s{config.seed}"
+
+
+def run_train(args: Train, default: TrainConfig) -> None:
+    from otshare.config import save_config
+    from otshare.train import resume, train
+
+    if args.resume is not None:
+        if args.config != default or args.out or args.preset or args.config_file:
+            raise ValueError("--resume continues a run with its saved config: drop the other flags")
+        out = resume(args.resume, progress=not args.quiet)
+        print(f"run finished: {out}")
+        return
+    if args.save_config is not None:
+        save_config(args.config, args.save_config)
+        print(f"config written to {args.save_config}")
+        return
+    out = args.out or _default_run_dir(args.config)
+    train(args.config, out, progress=not args.quiet)
+    print(f"run finished: {out}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ShowTask:
+    """Show a task before training on it: the room and a random policy's state-visitation heatmap.
+
+    Writes one PNG. Task keyword arguments use the training syntax, e.g.
+    OTShare/MultiColorRoom-v0:n_goals=4,target_color=red.
+    """
+
+    task: tyro.conf.Positional[str]
+    """A registered task id, optionally ID:key=value,key=value."""
+    episodes: int = 20
+    """Random-policy episodes for the heatmap."""
+    seed: int = 0
+    """Seed of the episodes."""
+    out: Optional[Path] = None
+    """PNG path (default: <task name>.png in the current directory)."""
+
+
+def run_show_task(args: ShowTask) -> None:
+    from otshare.config import parse_task
+    from otshare.envs.preview import preview
+
+    spec = parse_task(args.task)
+    out = args.out or Path(spec.env_id.replace("/", "_") + ".png")
+    path = preview(spec.env_id, args.episodes, args.seed, out, **dict(spec.kwargs))
+    print(f"wrote {path}")
+
+
+def _prescan(argv: list[str], flag: str) -> str | None:
+    """The value of the last ``flag VALUE`` or ``flag=VALUE`` in ``argv`` (the last one wins)."""
+    found = None
+    for i, a in enumerate(argv):
+        if a == flag and i + 1 < len(argv):
+            found = argv[i + 1]
+        elif a.startswith(flag + "="):
+            found = a.split("=", 1)[1]
+    return found
+
+
+def _train_default(argv: list[str]) -> TrainConfig:
+    """Defaults of the train flags: the --config-file, else the --preset, else TrainConfig()."""
+    from otshare.config import load_config
+
+    if "train" not in argv:
+        return TrainConfig()
+    config_file, preset = _prescan(argv, "--config-file"), _prescan(argv, "--preset")
+    if config_file:
+        return load_config(Path(config_file))
+    if preset:
+        from otshare.experiments.presets import get_preset
+
+        return get_preset(preset)
+    return TrainConfig()
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``otshare`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        tyro.extras.subcommand_cli_from_dict(
-            COMMANDS,
+        default = _train_default(argv)
+        commands = Union[
+            Annotated[Toy, tyro.conf.subcommand("toy")],
+            Annotated[Train, tyro.conf.subcommand("train", default=Train(config=default))],
+            Annotated[ShowTask, tyro.conf.subcommand("show-task")],
+        ]
+        args = tyro.cli(
+            commands,
             prog="otshare",
             description=f"otshare {__version__}: multi-task RL with experience sharing weighted by "
             "optimal-transport distances.",
             args=argv,
         )
+        if isinstance(args, Toy):
+            run_toy(args)
+        elif isinstance(args, Train):
+            run_train(args, default)
+        else:
+            run_show_task(args)
     except (ValueError, FileNotFoundError, FileExistsError) as err:
         print(f"otshare: error: {err}", file=sys.stderr)
         return 2

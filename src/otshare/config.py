@@ -1,0 +1,163 @@
+"""Configuration of a training run: one frozen dataclass, its field docstrings are the CLI help.
+
+Tasks are written ``ID`` or ``ID:key=value,key=value`` (values are Python literals, else strings),
+e.g. ``OTShare/MultiColorRoom-v0:n_goals=4,target_color=red``.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+from otshare.agents.ppo import PPOConfig
+from otshare.agents.sac import SACConfig
+from otshare.sharing import RULES, SharingConfig
+
+__all__ = ["TaskSpec", "TrainConfig", "parse_task", "config_to_dict", "config_from_dict",
+           "save_config", "load_config"]
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    """A gymnasium id and the keyword arguments passed to ``gymnasium.make``."""
+
+    env_id: str
+    kwargs: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def label(self) -> str:
+        """The task as written on the command line (``ID:key=value,...``)."""
+        if not self.kwargs:
+            return self.env_id
+        return self.env_id + ":" + ",".join(f"{k}={v}" for k, v in self.kwargs)
+
+
+def _literal(text: str) -> Any:
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
+
+
+def parse_task(text: str) -> TaskSpec:
+    """Parse ``ID`` or ``ID:key=value,key=value``.
+
+    >>> parse_task("OTShare/MultiColorRoom-v0:n_goals=4,target_color=red").kwargs
+    (('n_goals', 4), ('target_color', 'red'))
+    """
+    env_id, _, rest = text.partition(":")
+    if not env_id:
+        raise ValueError(f"task {text!r} has no id: write ID or ID:key=value,key=value")
+    kwargs = []
+    for item in filter(None, rest.split(",")):
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ValueError(
+                f"task {text!r}: keyword argument {item!r} is not key=value "
+                "(write ID:key=value,key=value)"
+            )
+        kwargs.append((key.strip(), _literal(value.strip())))
+    return TaskSpec(env_id, tuple(kwargs))
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """A multi-task training run (thesis Algorithm 6 on discrete SAC, or PPO per task)."""
+
+    tasks: tuple[str, ...] = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
+    """Gymnasium task ids, each ID or ID:key=value,key=value; all must share observation and action spaces."""
+    sharing: Literal["none", "full", "ot"] = "ot"
+    """Sharing rule: none (train alone), full (shared batches weigh 1), ot (weight D_self / D_share)."""
+    algo: Literal["sac", "ppo"] = "sac"
+    """Learner: sac (with sharing) or ppo (each task alone, no sharing)."""
+    seed: int = 0
+    """Seed of everything: parameters, replay sampling, environments, directions."""
+    total_steps: int = 100_000
+    """Environment steps of all agents together; each of n tasks gets total_steps // n."""
+    eval_every: int = 2_000
+    """Evaluate, log and checkpoint every this many environment steps of each agent."""
+    eval_episodes: int = 10
+    """Evaluation episodes per task (separate evaluation environments with their own seeds)."""
+    eval_greedy: bool = False
+    """Evaluate with the greedy action instead of a sampled one."""
+    share_with: Literal["random", "all"] = "random"
+    """Other task j of each share update: random (one other task, uniform, each update) or all (every other task, one share update each)."""
+    ot: SharingConfig = SharingConfig()
+    """Options of the ot rule."""
+    sac: SACConfig = SACConfig()
+    """Discrete-SAC hyper-parameters (thesis Table 4.5)."""
+    ppo: PPOConfig = PPOConfig()
+    """PPO hyper-parameters (thesis Table 4.2)."""
+
+    def __post_init__(self) -> None:
+        if not self.tasks:
+            raise ValueError("tasks is empty: give at least one task id with --tasks")
+        for t in self.tasks:
+            parse_task(t)
+        if self.sharing not in RULES:
+            raise ValueError(f"sharing must be one of {', '.join(RULES)}; got {self.sharing!r}")
+        if self.algo not in ("sac", "ppo"):
+            raise ValueError(f"algo must be sac or ppo; got {self.algo!r}")
+        if self.total_steps < len(self.tasks):
+            raise ValueError(
+                f"total_steps must be at least the number of tasks ({len(self.tasks)}), "
+                f"got {self.total_steps}"
+            )
+        if self.eval_every < 1:
+            raise ValueError(f"eval_every must be >= 1, got {self.eval_every}")
+        if self.eval_episodes < 1:
+            raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
+        if self.share_with not in ("random", "all"):
+            raise ValueError(f"share_with must be random or all; got {self.share_with!r}")
+
+    @property
+    def task_specs(self) -> tuple[TaskSpec, ...]:
+        return tuple(parse_task(t) for t in self.tasks)
+
+    @property
+    def agent_steps(self) -> int:
+        """Environment steps of each agent (round-robin split of ``total_steps``)."""
+        return self.total_steps // len(self.tasks)
+
+
+def config_to_dict(config: TrainConfig) -> dict:
+    return dataclasses.asdict(config)
+
+
+def _build(cls, data: dict):
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(data) - set(fields)
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} keys in config: {', '.join(sorted(unknown))}")
+    kwargs = {}
+    for name, value in data.items():
+        default = getattr(cls(), name) if name != "tasks" else None
+        if dataclasses.is_dataclass(default):
+            kwargs[name] = _build(type(default), value)
+        elif isinstance(value, list):
+            kwargs[name] = tuple(value)
+        else:
+            kwargs[name] = value
+    return cls(**kwargs)
+
+
+def config_from_dict(data: dict) -> TrainConfig:
+    return _build(TrainConfig, data)
+
+
+def save_config(config: TrainConfig, path: Path) -> None:
+    Path(path).write_text(json.dumps(config_to_dict(config), indent=2) + "\n")
+
+
+def load_config(path: Path) -> TrainConfig:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file {path} does not exist")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"config file {path} is not valid JSON: {err}") from None
+    return config_from_dict(data)

@@ -1,0 +1,63 @@
+"""Named training presets: the thesis's settings, plus a tiny one for smoke tests.
+
+A preset is a complete :class:`~otshare.config.TrainConfig`; command-line flags given with
+``--preset NAME`` override its fields.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from otshare.agents.ppo import PPOConfig
+from otshare.agents.sac import SACConfig
+from otshare.config import TrainConfig
+
+__all__ = ["PRESETS", "get_preset", "multicolor_task_labels"]
+
+
+def multicolor_task_labels(k: int) -> tuple[str, ...]:
+    """Task strings of the thesis's multi-colour experiment with ``k`` agents (one colour each)."""
+    from otshare.envs import multicolor_tasks
+
+    return tuple(
+        t.env_id + ":" + ",".join(f"{key}={value}" for key, value in t.kwargs.items())
+        for t in multicolor_tasks(k)
+    )
+
+
+def _presets() -> dict[str, TrainConfig]:
+    corner = ("OTShare/EmptyRoom-TopLeft-v0", "OTShare/EmptyRoom-TopRight-v0",
+              "OTShare/EmptyRoom-BottomRight-v0")
+    presets = {
+        # Sec. 4.1.2: PPO alone on three corner rooms, Table 4.2, 100k steps each.
+        "corner-ppo": TrainConfig(tasks=corner, algo="ppo", sharing="none",
+                                  total_steps=3 * 100_000, ppo=PPOConfig()),
+        # Sec. 4.2.1, Fig. 4.6: left and right rooms, SAC, Table 4.5.
+        "left-right": TrainConfig(tasks=("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"),
+                                  total_steps=100_000, sac=SACConfig()),
+        # A few seconds end to end: for tests and for trying the CLI.
+        "tiny": TrainConfig(
+            tasks=("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"),
+            total_steps=600,
+            eval_every=150,
+            eval_episodes=2,
+            sac=SACConfig(buffer_size=500, batch_size=32, learning_starts=50),
+        ),
+    }
+    # Sec. 4.2.2, Fig. 4.8: 2, 4 and 6 multi-colour agents, 100k steps in all.
+    for k in (2, 4, 6):
+        presets[f"multicolor-{k}"] = TrainConfig(
+            tasks=multicolor_task_labels(k), total_steps=100_000, sac=SACConfig()
+        )
+    return presets
+
+
+PRESETS: dict[str, TrainConfig] = _presets()
+
+
+def get_preset(name: str) -> TrainConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(sorted(PRESETS))}")
+    return PRESETS[name]
+
+

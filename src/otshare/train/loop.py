@@ -1,0 +1,596 @@
+"""The multi-task trainer: thesis Algorithm 6 on discrete SAC.
+
+One round (``n_step_interact = n_step_update_self = n_step_update_share = 1``, as the thesis's
+"update every env step"):
+
+1. every agent acts in its own environment and stores the transition in its own buffer;
+2. every agent makes a *self* update on a batch of its own buffer (weight 1);
+3. every agent makes a *share* update on a batch of another task's buffer, weighted by the sharing
+   rule: ``anchor`` is the self batch of step 2, ``positive`` a second batch of its own buffer,
+   ``negative`` a batch of task ``j``'s buffer, and the shared batch trained on is ``negative``.
+
+Environment steps are round-robin, so an n-task run of ``total_steps`` gives each agent
+``total_steps // n``. All agents' states are stacked along a leading task axis and updated by one
+jitted, ``vmap``-ed call per round; the batches are sampled on host from NumPy buffers, and the
+sharing distances are computed there too (on CPU that is where the sliced distance is fastest,
+see ``otshare.ot.kernels``).
+
+Every ``eval_every`` agent steps the agents are evaluated on separate environments, one metrics row
+per task is built, a checkpoint holding the whole run state (and those rows) is written atomically,
+and then the rows are appended to ``metrics.csv`` and ``sharing.csv``. A run killed at any moment
+resumes from its last checkpoint: the CSV files are rewritten from the rows in it, which include
+every row written before the kill, and training continues from the exact state: learners,
+optimiser moments, buffers, the NumPy and JAX random states, and the environments themselves
+(pickled), so a resumed run produces the same rows as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import pickle
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from otshare.agents import sac
+from otshare.agents.networks import spec_from_spaces
+from otshare.config import TrainConfig, config_from_dict, save_config
+from otshare.sharing import make_rule
+from otshare.train.buffer import ReplayBuffers, Transitions, add, init_buffers, sample
+from otshare.train.tasks import agent_position, check_spaces, make_task_env
+
+__all__ = ["RunPaths", "train", "resume", "evaluate"]
+
+CHECKPOINT_VERSION = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class RunPaths:
+    """Files of a run directory."""
+
+    root: Path
+
+    @property
+    def config(self) -> Path:
+        return self.root / "config.json"
+
+    @property
+    def manifest(self) -> Path:
+        return self.root / "manifest.json"
+
+    @property
+    def metrics(self) -> Path:
+        return self.root / "metrics.csv"
+
+    @property
+    def sharing(self) -> Path:
+        return self.root / "sharing.csv"
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.root / "checkpoint.pkl"
+
+
+# --------------------------------------------------------------------------- jitted round steps
+def _stack(trees: list) -> Any:
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+def _to_batch(t: Transitions) -> sac.Batch:
+    return sac.Batch(t.obs, t.action, t.reward, t.next_obs, t.terminated)
+
+
+@jax.jit
+def _act_all(states: sac.SACState, obs: jax.Array, key: jax.Array, greedy: jax.Array):
+    key, sub = jax.random.split(key)
+    keys = jax.random.split(sub, obs.shape[0])
+    actions = jax.vmap(sac.act, in_axes=(0, 0, 0, None))(states, obs, keys, greedy)
+    return actions, key
+
+
+_vupdate = jax.vmap(sac._update)  # over tasks: states, batch, per-sample weight, key
+
+
+@jax.jit
+def _self_step(states, batch: sac.Batch, key):
+    key, sub = jax.random.split(key)
+    n, b = batch.action.shape
+    states, metrics = _vupdate(states, batch, jnp.ones((n, b)), jax.random.split(sub, n))
+    return states, metrics, key
+
+
+@jax.jit
+def _share_step(states, batch: sac.Batch, share_batches: sac.Batch, share_weights, key):
+    """Self update, then one share update per leading entry of ``share_batches`` (k, n, B, ...)."""
+    states, metrics, key = _self_step(states, batch, key)
+
+    def one_share(carry, xs):
+        st, k = carry
+        sb, w = xs
+        k, sub = jax.random.split(k)
+        n, b = sb.action.shape
+        st, _ = _vupdate(st, sb, jnp.broadcast_to(w[:, None], (n, b)), jax.random.split(sub, n))
+        return (st, k), None
+
+    (states, key), _ = jax.lax.scan(one_share, (states, key), (share_batches, share_weights))
+    return states, metrics, key
+
+
+# --------------------------------------------------------------------------- run state
+@dataclasses.dataclass
+class Window:
+    """Sums over the current logging window, per task (and per task pair for sharing)."""
+
+    n_tasks: int
+    metric_sums: dict = dataclasses.field(default_factory=dict)
+    updates: np.ndarray = None
+    share: dict = dataclasses.field(default_factory=dict)  # (i, j) -> [w, d_self, d_share, n]
+    episode_returns: list = None
+    episode_successes: list = None
+    started: float = 0.0
+    steps: int = 0
+
+    def __post_init__(self):
+        self.updates = np.zeros(self.n_tasks)
+        self.episode_returns = [[] for _ in range(self.n_tasks)]
+        self.episode_successes = [[] for _ in range(self.n_tasks)]
+
+
+@dataclasses.dataclass
+class RunState:
+    """Everything a checkpoint holds."""
+
+    agent_step: int
+    learners: Any
+    buffers: ReplayBuffers
+    rng: np.random.Generator
+    key: Any
+    envs: list
+    obs: np.ndarray
+    pos: np.ndarray
+    ep_return: np.ndarray
+    window: Window
+    rows: list
+    share_rows: list
+    elapsed: float
+
+
+def _manifest(config: TrainConfig) -> dict:
+    import importlib.metadata as md
+
+    versions = {}
+    for pkg in ("otshare", "jax", "jaxlib", "flax", "optax", "numpy", "pot", "gymnasium",
+                "minigrid"):
+        try:
+            versions[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            versions[pkg] = None
+    return {
+        "seed": config.seed,
+        "versions": versions,
+        "python": sys.version.split()[0],
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count(),
+            "jax_backend": jax.default_backend(),
+            "jax_devices": [str(d) for d in jax.devices()],
+        },
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "command": sys.argv,
+    }
+
+
+def _init_state(config: TrainConfig) -> tuple[RunState, list[str]]:
+    specs = config.task_specs
+    labels = [s.label for s in specs]
+    envs = [make_task_env(s) for s in specs]
+    obs_space, act_space = check_spaces(envs, labels)
+    spec = spec_from_spaces(obs_space, act_space)
+    n = len(envs)
+    rng = np.random.default_rng(config.seed)
+    key = jax.random.PRNGKey(config.seed)
+    key, *init_keys = jax.random.split(key, n + 1)
+    learners = _stack([sac.init(k, spec, config.sac) for k in init_keys])
+    buffers = init_buffers(n, config.sac.buffer_size, obs_space.shape, obs_space.dtype)
+    obs, pos = [], []
+    for i, env in enumerate(envs):
+        o, info = env.reset(seed=config.seed * 1000 + i)
+        env.action_space.seed(config.seed * 1000 + i)
+        obs.append(o)
+        pos.append(agent_position(info))
+    state = RunState(
+        agent_step=0,
+        learners=learners,
+        buffers=buffers,
+        rng=rng,
+        key=key,
+        envs=envs,
+        obs=np.stack(obs),
+        pos=np.stack(pos),
+        ep_return=np.zeros(n),
+        window=Window(n, started=time.perf_counter()),
+        rows=[],
+        share_rows=[],
+        elapsed=0.0,
+    )
+    return state, labels
+
+
+# --------------------------------------------------------------------------- evaluation
+def evaluate(
+    learners, config: TrainConfig, episodes: int | None = None, key: jax.Array | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean return and success rate per task over ``episodes`` episodes on fresh eval envs.
+
+    Evaluation envs are separate from the training envs and seeded from the run seed so that the
+    same learners always get the same score: episode ``e`` of task ``i`` resets with seed
+    ``10**6 * (seed + 1) + 1000 * i + e``. Success is termination with a positive reward.
+    """
+    specs = config.task_specs
+    episodes = config.eval_episodes if episodes is None else episodes
+    envs = [make_task_env(s) for s in specs]
+    n = len(envs)
+    key = jax.random.PRNGKey(config.seed + 7919) if key is None else key
+    greedy = jnp.asarray(config.eval_greedy)
+    returns = np.zeros((n, episodes))
+    success = np.zeros((n, episodes))
+    for e in range(episodes):
+        obs = np.stack([
+            env.reset(seed=10**6 * (config.seed + 1) + 1000 * i + e)[0]
+            for i, env in enumerate(envs)
+        ])
+        done = np.zeros(n, bool)
+        while not done.all():
+            actions, key = _act_all(learners, obs, key, greedy)
+            actions = np.asarray(actions)
+            for i, env in enumerate(envs):
+                if done[i]:
+                    continue
+                o, r, term, trunc, _ = env.step(int(actions[i]))
+                returns[i, e] += float(r)
+                obs[i] = o
+                if term or trunc:
+                    done[i] = True
+                    success[i, e] = float(term and r > 0)
+    for env in envs:
+        env.close()
+    return returns.mean(1), success.mean(1)
+
+
+# --------------------------------------------------------------------------- logging rows
+def _window_rows(state: RunState, config: TrainConfig, labels: list[str], eval_ret, eval_succ):
+    w, n = state.window, len(labels)
+    now = time.perf_counter()
+    elapsed_window = max(now - w.started, 1e-9)
+    rows = []
+    for i in range(n):
+        row = {
+            "task": labels[i],
+            "task_index": i,
+            "agent_step": state.agent_step,
+            "total_step": state.agent_step * n,
+            "eval_return": float(eval_ret[i]),
+            "eval_success": float(eval_succ[i]),
+        }
+        pairs = [v for (ri, _), v in w.share.items() if ri == i]
+        cnt = sum(p[3] for p in pairs)
+        row["share_weight"] = sum(p[0] for p in pairs) / cnt if cnt else float("nan")
+        row["d_self"] = sum(p[1] for p in pairs) / cnt if cnt else float("nan")
+        row["d_share"] = sum(p[2] for p in pairs) / cnt if cnt else float("nan")
+        rets = w.episode_returns[i]
+        row["train_return"] = float(np.mean(rets)) if rets else float("nan")
+        row["train_episodes"] = len(rets)
+        for name, sums in sorted(w.metric_sums.items()):
+            row[name] = float(sums[i] / w.updates[i]) if w.updates[i] else float("nan")
+        row["env_steps_per_s"] = w.steps * n / elapsed_window
+        row["wall_time_s"] = state.elapsed
+        rows.append(row)
+    share_rows = [
+        {
+            "total_step": state.agent_step * n,
+            "agent_step": state.agent_step,
+            "task": labels[i],
+            "other": labels[j],
+            "share_weight": v[0] / v[3],
+            "d_self": v[1] / v[3],
+            "d_share": v[2] / v[3],
+            "updates": v[3],
+        }
+        for (i, j), v in sorted(w.share.items())
+    ]
+    return rows, share_rows
+
+
+def _write_csv(path: Path, rows: list[dict], mode: str) -> None:
+    if not rows:
+        if mode == "w":
+            path.write_text("")
+        return
+    new = mode == "w" or not path.exists() or path.stat().st_size == 0
+    with path.open(mode, newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        if new:
+            writer.writeheader()
+        writer.writerows(rows)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _save_checkpoint(paths: RunPaths, state: RunState) -> None:
+    payload = dict(vars(state))
+    payload["learners"] = jax.device_get(state.learners)
+    payload["key"] = np.asarray(jax.device_get(state.key))
+    payload["version"] = CHECKPOINT_VERSION
+    try:
+        blob = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
+    except (TypeError, pickle.PicklingError, AttributeError):
+        # A user task whose env cannot be pickled: resume then resets the envs (see docs/train.md).
+        payload["envs"] = None
+        blob = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
+    tmp = paths.checkpoint.with_suffix(".tmp")
+    with tmp.open("wb") as fh:
+        fh.write(blob)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, paths.checkpoint)
+
+
+def _load_checkpoint(paths: RunPaths, config: TrainConfig) -> RunState:
+    with paths.checkpoint.open("rb") as fh:
+        payload = pickle.load(fh)
+    if payload.pop("version", None) != CHECKPOINT_VERSION:
+        raise ValueError(f"{paths.checkpoint} was written by another otshare version; start anew")
+    payload["learners"] = jax.tree.map(jnp.asarray, payload["learners"])
+    payload["key"] = jnp.asarray(payload["key"])
+    state = RunState(**payload)
+    if state.envs is None:  # not picklable when saved: fresh envs, reset with a derived seed
+        state.envs = [make_task_env(s) for s in config.task_specs]
+        for i, env in enumerate(state.envs):
+            o, info = env.reset(seed=config.seed * 1000 + i + 7 * state.agent_step)
+            state.obs[i], state.pos[i] = o, agent_position(info)
+        state.ep_return[:] = 0
+    return state
+
+
+# --------------------------------------------------------------------------- the loop
+Callback = Callable[[RunState, list[dict]], None]
+
+
+def _other_tasks(n: int, mode: str, rng: np.random.Generator) -> np.ndarray:
+    """Share partners, shape (k, n): entry [s, i] is the task whose batch agent i learns from."""
+    if n == 1:
+        return np.zeros((0, 1), int)
+    if mode == "all":
+        return np.stack([(np.arange(n) + s) % n for s in range(1, n)])
+    offset = rng.integers(1, n, size=n)  # uniform over the other n - 1 tasks
+    return ((np.arange(n) + offset) % n)[None]
+
+
+def _features(t: Transitions, kind: str) -> np.ndarray:
+    """(tasks, B, F) float32 features the sharing distance is taken on."""
+    if kind == "position":
+        if np.isnan(t.position).any():
+            raise ValueError(
+                "features=position needs tasks that report info['agent_pos']; use features=obs"
+            )
+        return t.position
+    return t.obs.reshape(t.obs.shape[0], t.obs.shape[1], -1).astype(np.float32)
+
+
+def _run(config: TrainConfig, paths: RunPaths, state: RunState, labels: list[str],
+         progress: bool, on_eval: Callback | None) -> RunState:
+    n = len(labels)
+    rule = make_rule(config.sharing, config.ot)
+    cfg = config.sac
+    total = config.agent_steps
+    greedy_false = jnp.asarray(False)
+    n_actions = state.envs[0].action_space.n
+
+    from otshare.train.progress import TrainProgress
+
+    with TrainProgress(total, labels, enabled=progress, start=state.agent_step) as bar:
+        while state.agent_step < total:
+            t0 = time.perf_counter()
+            # 1. act and store
+            if state.agent_step < cfg.learning_starts:
+                actions = state.rng.integers(0, n_actions, size=n)
+            else:
+                acts, state.key = _act_all(state.learners, state.obs, state.key, greedy_false)
+                actions = np.asarray(acts)
+            next_obs = np.empty_like(state.obs)  # stored: the true successor (terminal obs too)
+            current = np.empty_like(state.obs)  # acted on next: the reset obs after an episode end
+            reward = np.zeros(n, np.float32)
+            terminated = np.zeros(n, np.float32)
+            new_pos = np.empty_like(state.pos)
+            for i, env in enumerate(state.envs):
+                o, r, term, trunc, info = env.step(int(actions[i]))
+                next_obs[i], current[i], reward[i], terminated[i] = o, o, r, float(term)
+                state.ep_return[i] += r
+                if term or trunc:
+                    state.window.episode_returns[i].append(float(state.ep_return[i]))
+                    state.window.episode_successes[i].append(float(term and r > 0))
+                    state.ep_return[i] = 0.0
+                    current[i], info = env.reset()
+                new_pos[i] = agent_position(info)
+            state.buffers = add(
+                state.buffers,
+                Transitions(state.obs, actions.astype(np.int32), reward, next_obs, terminated,
+                            state.pos),
+            )
+            state.obs, state.pos = current, new_pos
+            state.agent_step += 1
+
+            # 2-3. self and share updates
+            if state.agent_step >= cfg.learning_starts and state.agent_step % cfg.update_frequency == 0:
+                tasks = np.arange(n)
+                partners = _other_tasks(n, config.share_with, state.rng)
+                k = partners.shape[0]
+                drawn = sample(state.buffers, np.concatenate([tasks] * (1 + k) + list(partners)),
+                               cfg.batch_size, state.rng)
+                own = Transitions(*(f[:n] for f in drawn))
+                positives = Transitions(*(f[n:n + k * n] for f in drawn))
+                negatives = Transitions(*(f[n + k * n:] for f in drawn))
+                weights = np.zeros((k, n), np.float32)
+                if k:
+                    fa = _features(own, config.ot.features)
+                    fp = _features(positives, config.ot.features)
+                    fn = _features(negatives, config.ot.features)
+                    for s in range(k):
+                        for i in range(n):
+                            dec = rule(fa[i], fp[s * n + i], fn[s * n + i], state.rng)
+                            weights[s, i] = dec.weight
+                            acc = state.window.share.setdefault((i, int(partners[s, i])),
+                                                                [0.0, 0.0, 0.0, 0])
+                            acc[0] += dec.weight
+                            acc[1] += dec.d_self
+                            acc[2] += dec.d_share
+                            acc[3] += 1
+                batch = _to_batch(own)
+                if weights.any():
+                    shared = _to_batch(Transitions(*(
+                        f.reshape((k, n) + f.shape[1:]) for f in negatives)))
+                    state.learners, metrics, state.key = _share_step(
+                        state.learners, batch, shared, weights, state.key)
+                else:
+                    state.learners, metrics, state.key = _self_step(state.learners, batch, state.key)
+                for name, value in metrics.items():
+                    sums = state.window.metric_sums.setdefault(name, np.zeros(n))
+                    sums += np.asarray(value, np.float64)
+                state.window.updates += 1
+            state.window.steps += 1
+            state.elapsed += time.perf_counter() - t0
+
+            # evaluation, checkpoint, rows
+            if state.agent_step % config.eval_every == 0 or state.agent_step == total:
+                eval_ret, eval_succ = evaluate(state.learners, config)
+                rows, share_rows = _window_rows(state, config, labels, eval_ret, eval_succ)
+                state.rows.extend(rows)
+                state.share_rows.extend(share_rows)
+                state.window = Window(n, started=time.perf_counter())
+                _save_checkpoint(paths, state)
+                _write_csv(paths.metrics, rows, "a")
+                _write_csv(paths.sharing, share_rows, "a")
+                bar.update(state.agent_step, rows)
+                if on_eval is not None:
+                    on_eval(state, rows)
+            elif state.agent_step % 100 == 0:
+                bar.update(state.agent_step, None)
+    return state
+
+
+# --------------------------------------------------------------------------- entry points
+def _run_ppo(config: TrainConfig, paths: RunPaths, labels: list[str], progress: bool,
+             done: frozenset[int] = frozenset()) -> None:
+    """PPO trains each task alone (no sharing); one metrics row per task after training.
+
+    Tasks in ``done`` (their rows already written) are skipped.
+    """
+    from otshare.agents.ppo import train_ppo
+
+    rows = []
+    for i, spec in enumerate(config.task_specs):
+        if i in done:
+            continue
+        env = make_task_env(spec)
+        t0 = time.perf_counter()
+        ppo_state, history = train_ppo(env, config.ppo, seed=config.seed * 1000 + i,
+                                       total_steps=config.agent_steps)
+        env.close()
+        ret, succ = _evaluate_ppo(ppo_state, config, spec)
+        rows.append({
+            "task": labels[i], "task_index": i, "agent_step": config.agent_steps,
+            "total_step": config.agent_steps * len(labels), "eval_return": ret,
+            "eval_success": succ, "share_weight": float("nan"),
+            "train_return": history[-1]["episode_return"] if history else float("nan"),
+            "wall_time_s": time.perf_counter() - t0,
+        })
+        _write_csv(paths.metrics, rows[-1:], "a")
+        if progress:
+            print(f"  {labels[i]}: eval return {ret:.3f}, success {succ:.2f}", file=sys.stderr)
+
+
+def _evaluate_ppo(ppo_state, config: TrainConfig, spec) -> tuple[float, float]:
+    from otshare.agents import ppo
+
+    env = make_task_env(spec)
+    key = jax.random.PRNGKey(config.seed + 7919)
+    returns, successes = [], []
+    for e in range(config.eval_episodes):
+        obs, _ = env.reset(seed=10**6 * (config.seed + 1) + e)
+        total, done = 0.0, False
+        while not done:
+            key, sub = jax.random.split(key)
+            action = ppo.act(ppo_state, jnp.asarray(obs), sub, config.eval_greedy)[0]
+            obs, r, term, trunc, _ = env.step(int(action))
+            total += float(r)
+            done = term or trunc
+        returns.append(total)
+        successes.append(float(term and total > 0))
+    env.close()
+    return float(np.mean(returns)), float(np.mean(successes))
+
+
+def train(config: TrainConfig, out: Path, progress: bool = True,
+          on_eval: Callback | None = None) -> Path:
+    """Train ``config`` into the run directory ``out`` (created; must not hold a run already)."""
+    paths = RunPaths(Path(out))
+    if paths.checkpoint.exists() or paths.metrics.exists():
+        raise FileExistsError(
+            f"{paths.root} already holds a run; continue it with --resume {paths.root} "
+            "or choose another --out"
+        )
+    paths.root.mkdir(parents=True, exist_ok=True)
+    save_config(config, paths.config)
+    paths.manifest.write_text(json.dumps(_manifest(config), indent=2) + "\n")
+    labels = [s.label for s in config.task_specs]
+    if config.algo == "ppo":
+        _run_ppo(config, paths, labels, progress)
+        return paths.root
+    state, labels = _init_state(config)
+    _run(config, paths, state, labels, progress, on_eval)
+    return paths.root
+
+
+def resume(run_dir: Path, progress: bool = True, on_eval: Callback | None = None) -> Path:
+    """Continue the run in ``run_dir`` from its last checkpoint (or from the start if it has none)."""
+    paths = RunPaths(Path(run_dir))
+    if not paths.config.is_file():
+        raise FileNotFoundError(
+            f"{paths.root} is not a run directory (no config.json); give the --out of an earlier run"
+        )
+    config = config_from_dict(json.loads(paths.config.read_text()))
+    labels = [s.label for s in config.task_specs]
+    if config.algo == "ppo":
+        done = frozenset(int(r["task_index"]) for r in _read_rows(paths.metrics))
+        _run_ppo(config, paths, labels, progress, done)
+        return paths.root
+    if not paths.checkpoint.exists():  # killed before the first evaluation: nothing to keep
+        state, labels = _init_state(config)
+        for p in (paths.metrics, paths.sharing):
+            p.unlink(missing_ok=True)
+    else:
+        state = _load_checkpoint(paths, config)
+        _write_csv(paths.metrics, state.rows, "w")
+        _write_csv(paths.sharing, state.share_rows, "w")
+        state.window = Window(len(labels), started=time.perf_counter())
+    if state.agent_step >= config.agent_steps:
+        return paths.root
+    _run(config, paths, state, labels, progress, on_eval)
+    return paths.root
+
+
+def _read_rows(path: Path) -> list[dict]:
+    if not path.exists() or path.stat().st_size == 0:
+        return []
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))

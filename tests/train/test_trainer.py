@@ -1,0 +1,143 @@
+"""The multi-task trainer end to end: files, determinism, resume after SIGKILL, the CLI."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from otshare.cli import main
+from otshare.experiments.presets import get_preset
+from otshare.train import resume, train
+
+VOLATILE = {"env_steps_per_s", "wall_time_s"}  # timings: the only columns allowed to differ
+
+
+def rows(path: Path) -> list[dict]:
+    with path.open(newline="") as fh:
+        return [{k: v for k, v in r.items() if k not in VOLATILE} for r in csv.DictReader(fh)]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "tiny"
+    train(get_preset("tiny"), out, progress=False)
+    return out
+
+
+def test_run_directory_holds_config_manifest_metrics_checkpoint(tiny_run):
+    for name in ("config.json", "manifest.json", "metrics.csv", "sharing.csv", "checkpoint.pkl"):
+        assert (tiny_run / name).is_file(), name
+    manifest = json.loads((tiny_run / "manifest.json").read_text())
+    assert manifest["seed"] == 0 and manifest["versions"]["jax"]
+    metrics = rows(tiny_run / "metrics.csv")
+    cfg = get_preset("tiny")
+    n_evals = cfg.agent_steps // cfg.eval_every
+    assert len(metrics) == 2 * n_evals  # one row per task per evaluation
+    for col in ("task", "agent_step", "total_step", "eval_return", "eval_success", "share_weight"):
+        assert col in metrics[0]
+    assert [int(r["agent_step"]) for r in metrics[::2]] == [
+        cfg.eval_every * (k + 1) for k in range(n_evals)
+    ]
+    assert all(int(r["total_step"]) == 2 * int(r["agent_step"]) for r in metrics)
+    weights = [float(r["share_weight"]) for r in metrics]
+    assert all(0.0 < w <= 1.0 for w in weights)  # ot rule, clipped to (0, 1]
+    sharing = rows(tiny_run / "sharing.csv")
+    assert {(r["task"], r["other"]) for r in sharing} == {
+        ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"),
+        ("OTShare/Room-Right-v0", "OTShare/Room-Left-v0"),
+    }
+
+
+def test_same_seed_same_metrics(tiny_run, tmp_path):
+    again = tmp_path / "again"
+    train(get_preset("tiny"), again, progress=False)
+    assert rows(again / "metrics.csv") == rows(tiny_run / "metrics.csv")
+    assert rows(again / "sharing.csv") == rows(tiny_run / "sharing.csv")
+
+
+def test_refuses_to_overwrite_a_run(tiny_run):
+    with pytest.raises(FileExistsError, match="--resume"):
+        train(get_preset("tiny"), tiny_run, progress=False)
+
+
+def test_resume_after_sigkill_gives_the_uninterrupted_metrics(tiny_run, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "otshare.cli", "train", "--preset", "tiny", "--out", str(out),
+           "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # Kill once at least one evaluation has been written, mid-run.
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        if (out / "metrics.csv").exists() and len(rows(out / "metrics.csv")) >= 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    written = rows(out / "metrics.csv")
+    resume(out, progress=False)
+    final = rows(out / "metrics.csv")
+    assert final[: len(written)] == written  # nothing already written is lost or changed
+    assert final == rows(tiny_run / "metrics.csv")  # and the run ends as if never killed
+    assert rows(out / "sharing.csv") == rows(tiny_run / "sharing.csv")
+
+
+@pytest.mark.parametrize("sharing", ["none", "full", "ot"])
+def test_cli_end_to_end_for_each_rule(sharing, tmp_path, capsys):
+    out = tmp_path / sharing
+    code = main(["train", "--preset", "tiny", "--sharing", sharing, "--total-steps", "300",
+                 "--out", str(out), "--quiet"])
+    assert code == 0
+    metrics = rows(out / "metrics.csv")
+    assert len(metrics) == 2
+    weights = {r["share_weight"] for r in metrics}
+    if sharing == "none":
+        assert weights == {"0.0"}  # the none rule weighs shared batches 0 (and skips them)
+    elif sharing == "full":
+        assert weights == {"1.0"}
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["sharing"] == sharing and saved["total_steps"] == 300
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--tasks", "OTShare/Nope-v0"], "unknown task id"),
+        (["--total-steps", "-5"], "total_steps must be"),
+        (["--sharing", "half"], "sharing"),
+        (["--tasks", "OTShare/Room-Left-v0", "MiniGrid-Empty-5x5-v0"], "different action spaces"),
+        (["--tasks", "OTShare/MultiColorRoom-v0:n_goals=9"], "n_goals"),
+        (["--preset", "nope"], "unknown preset"),
+        (["--tasks", "OTShare/Room-Left-v0:oops"], "key=value"),
+    ],
+)
+def test_bad_configs_are_rejected_with_a_clear_message(args, message, tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "otshare.cli", "train", "--preset", "tiny", *args,
+         "--out", str(tmp_path / "r"), "--quiet"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert out.returncode != 0
+    assert message in out.stderr + out.stdout
+    assert "Traceback" not in out.stderr
+
+
+def test_resume_rejects_a_directory_that_is_not_a_run(tmp_path):
+    assert main(["train", "--resume", str(tmp_path)]) == 2
+
+
+def test_save_and_reload_a_config_file(tmp_path):
+    path = tmp_path / "cfg.json"
+    assert main(["train", "--preset", "tiny", "--seed", "7", "--save-config", str(path)]) == 0
+    assert json.loads(path.read_text())["seed"] == 7
+    out = tmp_path / "from_file"
+    assert main(["train", "--config-file", str(path), "--total-steps", "300", "--out", str(out),
+                 "--quiet"]) == 0
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["seed"] == 7 and saved["total_steps"] == 300
