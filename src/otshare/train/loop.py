@@ -79,6 +79,10 @@ class RunPaths:
     def checkpoint(self) -> Path:
         return self.root / "checkpoint.pkl"
 
+    def ppo_state(self, task_index: int) -> Path:
+        """The trained PPO learner of one task (``--algo ppo`` runs)."""
+        return self.root / f"ppo_task{task_index}.pkl"
+
 
 # --------------------------------------------------------------------------- jitted round steps
 def _stack(trees: list) -> Any:
@@ -326,23 +330,27 @@ def _write_csv(path: Path, rows: list[dict], mode: str) -> None:
         os.fsync(fh.fileno())
 
 
+def _save_pickle(path: Path, obj: Any) -> None:
+    """Pickle ``obj`` to ``path`` atomically (temporary file, fsync, rename)."""
+    tmp = path.with_suffix(".tmp")
+    with tmp.open("wb") as fh:
+        pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
 def _save_checkpoint(paths: RunPaths, state: RunState) -> None:
     payload = dict(vars(state))
     payload["learners"] = jax.device_get(state.learners)
     payload["key"] = np.asarray(jax.device_get(state.key))
     payload["version"] = CHECKPOINT_VERSION
     try:
-        blob = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
+        pickle.dumps(payload["envs"], protocol=pickle.HIGHEST_PROTOCOL)
     except (TypeError, pickle.PicklingError, AttributeError):
         # A user task whose env cannot be pickled: resume then resets the envs (see docs/train.md).
         payload["envs"] = None
-        blob = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
-    tmp = paths.checkpoint.with_suffix(".tmp")
-    with tmp.open("wb") as fh:
-        fh.write(blob)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, paths.checkpoint)
+    _save_pickle(paths.checkpoint, payload)
 
 
 def _load_checkpoint(paths: RunPaths, config: TrainConfig) -> RunState:
@@ -506,6 +514,7 @@ def _run_ppo(config: TrainConfig, paths: RunPaths, labels: list[str], progress: 
         ppo_state, history = train_ppo(env, config.ppo, seed=config.seed * 1000 + i,
                                        total_steps=config.agent_steps)
         env.close()
+        _save_pickle(paths.ppo_state(i), jax.device_get(ppo_state))
         ret, succ = _evaluate_ppo(ppo_state, config, spec)
         rows.append({
             "task": labels[i], "task_index": i, "agent_step": config.agent_steps,

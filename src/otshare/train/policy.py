@@ -1,0 +1,68 @@
+"""Trained policies of a run directory as plain callables ``obs -> action``.
+
+Used to roll out trained agents, e.g. for state-visitation heatmaps
+(:func:`otshare.envs.visitation.state_visitation`).
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from otshare.config import config_from_dict
+from otshare.train.loop import RunPaths
+
+__all__ = ["load_policy"]
+
+
+def load_policy(
+    run_dir: Path, task_index: int, greedy: bool = False, seed: int = 0
+) -> Callable[[np.ndarray], int]:
+    """The policy of agent ``task_index`` of a finished (or checkpointed) run.
+
+    SAC runs read the learners from ``checkpoint.pkl``, PPO runs from ``ppo_task<i>.pkl``. The
+    callable samples from the policy with its own seeded key (``greedy=True``: argmax).
+    """
+    import json
+
+    paths = RunPaths(Path(run_dir))
+    if not paths.config.is_file():
+        raise FileNotFoundError(f"{paths.root} is not a run directory (no config.json)")
+    config = config_from_dict(json.loads(paths.config.read_text()))
+    if not 0 <= task_index < len(config.tasks):
+        raise ValueError(f"task_index must be in 0..{len(config.tasks) - 1}, got {task_index}")
+    key = [jax.random.PRNGKey(seed)]
+    greedy_flag = jnp.asarray(greedy)
+    if config.algo == "ppo":
+        from otshare.agents import ppo
+
+        path = paths.ppo_state(task_index)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} is missing: the PPO run has not finished this task")
+        with path.open("rb") as fh:
+            state = jax.tree.map(jnp.asarray, pickle.load(fh))
+
+        def act(obs, key_):
+            return ppo.act(state, jnp.asarray(obs), key_, greedy_flag)[0]
+    else:
+        from otshare.agents import sac
+
+        if not paths.checkpoint.is_file():
+            raise FileNotFoundError(f"{paths.checkpoint} is missing: no evaluation was reached")
+        with paths.checkpoint.open("rb") as fh:
+            learners = pickle.load(fh)["learners"]
+        state = jax.tree.map(lambda x: jnp.asarray(x[task_index]), learners)
+
+        def act(obs, key_):
+            return sac.act(state, jnp.asarray(obs), key_, greedy_flag)
+
+    def policy(obs: np.ndarray) -> int:
+        key[0], sub = jax.random.split(key[0])
+        return int(act(obs, sub))
+
+    return policy
