@@ -50,3 +50,17 @@ def test_user_mistakes_exit_nonzero_without_traceback(args, needle):
     assert out.returncode != 0
     assert needle in out.stderr + out.stdout
     assert "Traceback" not in out.stderr
+
+
+def test_show_task_writes_a_png(tmp_path):
+    png = tmp_path / "room.png"
+    out = run("show-task", "OTShare/MultiColorRoom-v0:n_goals=3,target_color=red",
+              "--episodes", "2", "--out", str(png))
+    assert out.returncode == 0, out.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_show_task_unknown_id_lists_the_registered_ones():
+    out = run("show-task", "OTShare/Nope-v0")
+    assert out.returncode == 2 and "OTShare/Room-Left-v0" in out.stderr
+    assert "Traceback" not in out.stderr

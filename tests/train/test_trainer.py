@@ -141,3 +141,26 @@ def test_save_and_reload_a_config_file(tmp_path):
                  "--quiet"]) == 0
     saved = json.loads((out / "config.json").read_text())
     assert saved["seed"] == 7 and saved["total_steps"] == 300
+
+
+def test_stock_minigrid_ids_with_dict_observations_train(tmp_path):
+    out = tmp_path / "stock"
+    code = main(["train", "--preset", "tiny", "--tasks", "MiniGrid-Empty-5x5-v0",
+                 "MiniGrid-Empty-Random-5x5-v0", "--total-steps", "300", "--out", str(out),
+                 "--quiet"])
+    assert code == 0
+    metrics = rows(out / "metrics.csv")
+    assert [r["task"] for r in metrics] == ["MiniGrid-Empty-5x5-v0", "MiniGrid-Empty-Random-5x5-v0"]
+
+
+def test_tasks_with_keyword_arguments_and_position_features(tmp_path):
+    out = tmp_path / "mc"
+    code = main(["train", "--preset", "tiny", "--tasks",
+                 "OTShare/MultiColorRoom-v0:n_goals=3,target_color=red",
+                 "OTShare/MultiColorRoom-v0:n_goals=3,target_color=blue",
+                 "--ot.features", "position", "--total-steps", "300", "--out", str(out), "--quiet"])
+    assert code == 0
+    tasks = {r["task"] for r in rows(out / "metrics.csv")}
+    assert tasks == {"OTShare/MultiColorRoom-v0:n_goals=3,target_color=red",
+                     "OTShare/MultiColorRoom-v0:n_goals=3,target_color=blue"}
+    assert all(float(r["d_self"]) >= 0 for r in rows(out / "metrics.csv"))

@@ -46,7 +46,7 @@ class TrainProgress:
                 parts.append(f"{r['task_index']}: R={r['eval_return']:.2f}{wtxt}")
             fields["summary"] = "  ".join(parts)
             self._progress.console.print(
-                f"step {step * len(self.labels)}: " + "  ".join(parts), highlight=False
+                f"total step {step * len(self.labels)}: " + "  ".join(parts), highlight=False
             )
         self._progress.update(self._task, completed=step, **fields)
 
