@@ -59,7 +59,6 @@ __all__ = [
     "masked_mean",
     "ppo_loss",
     "train_ppo",
-    "make_env",
 ]
 
 
@@ -458,24 +457,6 @@ metrics : dict of str to scalar array
 
 
 # --------------------------------------------------------------------------- single-task training
-def make_env(env_id: str, **kwargs: Any):
-    """``gymnasium.make(env_id, **kwargs)``; a Dict observation with an ``"image"`` key (stock
-    MiniGrid) is reduced to the image with ``minigrid.wrappers.ImgObsWrapper``."""
-    import gymnasium as gym
-
-    try:
-        import minigrid  # noqa: F401  (registers the MiniGrid-* ids)
-    except ImportError:  # pragma: no cover - minigrid is a dependency, but any gymnasium id works
-        pass
-    env = gym.make(env_id, **kwargs)
-    space = env.observation_space
-    if isinstance(space, gym.spaces.Dict) and "image" in space.spaces:
-        from minigrid.wrappers import ImgObsWrapper
-
-        env = ImgObsWrapper(env)
-    return env
-
-
 def train_ppo(
     env_id_or_env,
     config: PPOConfig = PPOConfig(),
@@ -487,7 +468,7 @@ def train_ppo(
     Parameters
     ----------
     env_id_or_env : str or gymnasium.Env
-        A registered id (made with :func:`make_env`) or an env with a Box observation and
+        A registered id (made with :func:`otshare.envs.make_env`) or an env with a Box observation and
         Discrete action space. An env passed in is reset with ``seed`` but not closed.
     config : PPOConfig
     seed : int
@@ -507,7 +488,12 @@ def train_ppo(
     total_steps = config.total_timesteps if total_steps is None else int(total_steps)
     if total_steps <= 0:
         raise ValueError(f"total_steps must be > 0, got {total_steps}")
-    env = make_env(env_id_or_env) if isinstance(env_id_or_env, str) else env_id_or_env
+    if isinstance(env_id_or_env, str):
+        from otshare.envs import make_env
+
+        env = make_env(env_id_or_env)
+    else:
+        env = env_id_or_env
     spec = spec_from_env(env)
     num_updates = max(1, total_steps // config.num_steps)
     horizon = config.num_steps

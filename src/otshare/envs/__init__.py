@@ -20,12 +20,14 @@ import gymnasium
 from otshare.envs.multicolor import MULTICOLOR_ID, MultiColorRoomEnv, Task, multicolor_tasks
 from otshare.envs.rooms import GoalRoomEnv
 from otshare.envs.wrappers import wrap_minigrid
+from otshare.envs.make import make_env
 
 __all__ = [
     "TASKS",
     "GoalRoomEnv",
     "MultiColorRoomEnv",
     "Task",
+    "make_env",
     "multicolor_tasks",
     "register_envs",
     "registered_ids",

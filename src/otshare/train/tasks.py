@@ -11,28 +11,10 @@ __all__ = ["make_task_env", "check_spaces", "agent_position"]
 
 
 def make_task_env(spec: TaskSpec) -> gym.Env:
-    """``gymnasium.make(spec.env_id, **spec.kwargs)`` with MiniGrid's dict observation reduced.
+    """The environment of a task spec (:func:`otshare.envs.make_env` with its keyword arguments)."""
+    from otshare.envs import make_env
 
-    Our ``OTShare/`` ids already return the uint8 image Box. A stock MiniGrid id (dict observation
-    with an ``"image"`` key) gets otshare's wrappers with the image observation and its own seven
-    actions, so its ``info`` carries ``agent_pos`` too. Any other env is used as it is.
-    """
-    import otshare.envs  # noqa: F401  (registers the OTShare/ ids)
-    from otshare.envs import wrap_minigrid
-
-    try:
-        env = gym.make(spec.env_id, **dict(spec.kwargs))
-    except gym.error.Error as err:
-        ours = ", ".join(otshare.envs.registered_ids())
-        raise ValueError(
-            f"unknown task id {spec.env_id!r} ({err}); use a registered gymnasium id, e.g. {ours}"
-        ) from None
-    except TypeError as err:
-        raise ValueError(f"task {spec.label!r}: bad keyword arguments ({err})") from None
-    space = env.observation_space
-    if isinstance(space, gym.spaces.Dict) and "image" in space.spaces:
-        env = wrap_minigrid(env, obs="image", actions="all")
-    return env
+    return make_env(spec.env_id, **dict(spec.kwargs))
 
 
 def check_spaces(envs: list[gym.Env], labels: list[str]) -> tuple[gym.Space, gym.Space]:
