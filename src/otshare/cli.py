@@ -13,7 +13,7 @@ import json as json_module
 import sys
 import time
 from pathlib import Path
-from typing import Annotated, Optional, Union
+from typing import Annotated, Literal, Optional, Union
 
 import tyro
 
@@ -146,6 +146,50 @@ def run_show_task(args: ShowTask) -> None:
     print(f"wrote {path}")
 
 
+@dataclasses.dataclass(frozen=True)
+class Reproduce:
+    """Run the thesis experiments (or --only some) and write report.md with figures and verdicts.
+
+    Runs execute in parallel (local worker processes, or a Ray cluster); finished runs are skipped,
+    so a stopped sweep continues where it was. See docs/reproduce.md.
+    """
+
+    out: Path = Path("results")
+    """Sweep directory: run directories, sweep.json, report.md, figures/."""
+    quick: bool = False
+    """Reduced version (fewer seeds and steps, labelled QUICK everywhere), < 15 min on 2 cores."""
+    only: Optional[str] = None
+    """Comma-separated experiments to run: toy, ppo-corner, left-right, multicolor."""
+    backend: Literal["local", "ray"] = "local"
+    """local (worker processes on this machine) or ray (needs `pip install ray`)."""
+    address: Optional[str] = None
+    """Address of an existing Ray cluster (ray backend); default: start a local Ray instance."""
+    workers: Optional[int] = None
+    """Local worker processes (default: one per core)."""
+
+
+def run_reproduce(args: Reproduce) -> None:
+    from otshare.experiments.reproduce import reproduce
+
+    report = reproduce(args.out, quick=args.quick, only=args.only, backend=args.backend,
+                       address=args.address, workers=args.workers)
+    print(f"report: {report}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Report:
+    """Rebuild report.md and its figures from existing results, without training."""
+
+    path: tyro.conf.Positional[Path]
+    """A sweep directory (from `otshare reproduce`) or one run directory."""
+
+
+def run_report(args: Report) -> None:
+    from otshare.experiments.report import build_report
+
+    print(f"report: {build_report(args.path)}")
+
+
 def _prescan(argv: list[str], flag: str) -> str | None:
     """The value of the last ``flag VALUE`` or ``flag=VALUE`` in ``argv`` (the last one wins)."""
     found = None
@@ -173,6 +217,9 @@ def _train_default(argv: list[str]) -> TrainConfig:
     return TrainConfig()
 
 
+RUNNERS = {Toy: run_toy, ShowTask: run_show_task, Reproduce: run_reproduce, Report: run_report}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``otshare`` console script."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -182,6 +229,8 @@ def main(argv: list[str] | None = None) -> int:
             Annotated[Toy, tyro.conf.subcommand("toy")],
             Annotated[Train, tyro.conf.subcommand("train", default=Train(config=default))],
             Annotated[ShowTask, tyro.conf.subcommand("show-task")],
+            Annotated[Reproduce, tyro.conf.subcommand("reproduce")],
+            Annotated[Report, tyro.conf.subcommand("report")],
         ]
         args = tyro.cli(
             commands,
@@ -190,12 +239,10 @@ def main(argv: list[str] | None = None) -> int:
             "optimal-transport distances.",
             args=argv,
         )
-        if isinstance(args, Toy):
-            run_toy(args)
-        elif isinstance(args, Train):
+        if isinstance(args, Train):
             run_train(args, default)
         else:
-            run_show_task(args)
+            RUNNERS[type(args)](args)
     except (ValueError, FileNotFoundError, FileExistsError) as err:
         print(f"otshare: error: {err}", file=sys.stderr)
         return 2

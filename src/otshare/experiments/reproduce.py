@@ -1,0 +1,276 @@
+"""The thesis's experiments as named groups of runs, and ``reproduce``: run them, then report.
+
+=============  =======================================================================  ==========
+name           what                                                                      thesis
+=============  =======================================================================  ==========
+``toy``        OT distances of the three toy agents (computed, no training)              Table 4.1
+``ppo-corner`` PPO alone on the TopLeft, TopRight, BottomRight rooms, one run per        Tables 4.3,
+               (room, seed); 100 evaluation episodes; state-visitation rollouts          4.4, Fig 4.4
+``left-right`` SAC on the left and right rooms, sharing none / full / ot                  Fig. 4.6
+``multicolor`` SAC on the multi-colour room with 2, 4, 6 agents x none / full / ot        Figs. 4.8, 4.9
+=============  =======================================================================  ==========
+
+``quick=True`` gives a reduced version of every experiment (fewer seeds and steps, see
+:data:`QUICK` and ``docs/reproduce.md``) sized to finish within 15 minutes on a 2-core machine;
+its run names start with ``quick-`` and the report says QUICK in its title and every caption.
+
+Layout of a sweep directory::
+
+    OUT/sweep.json                       what was run, when, where, how long, the outcomes
+    OUT/toy/table.json                   Table 4.1
+    OUT/<experiment>/<run name>/         one run directory per run (see docs/train.md),
+                                         plus done.json, log.txt (and visitation_task0.npz)
+    OUT/report.md, OUT/figures/*.png     the report (otshare.experiments.report)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from otshare.experiments.runner import RunSpec, outcomes_table, run_all
+
+__all__ = [
+    "CORNER_TASKS",
+    "EXPERIMENTS",
+    "FULL",
+    "QUICK",
+    "SWEEP_FILE",
+    "THESIS_PPO_SEEDS",
+    "VISITATION_EPISODES",
+    "experiment_specs",
+    "reproduce",
+    "visitation_post",
+]
+
+EXPERIMENTS: tuple[str, ...] = ("toy", "ppo-corner", "left-right", "multicolor")
+"""Experiment names, in the order they run (and appear in the report)."""
+
+SWEEP_FILE = "sweep.json"
+
+CORNER_TASKS: dict[str, str] = {
+    "TopLeft": "OTShare/EmptyRoom-TopLeft-v0",
+    "TopRight": "OTShare/EmptyRoom-TopRight-v0",
+    "BottomRight": "OTShare/EmptyRoom-BottomRight-v0",
+}
+"""Settings of Sec. 4.1.2 (thesis names without the ``MiniGrid-`` prefix) and their task ids."""
+
+THESIS_PPO_SEEDS: tuple[int, ...] = (456, 579, 702, 825, 948)
+"""The seeds of thesis Table 4.3."""
+
+VISITATION_EPISODES = 100
+"""Episodes of each trained PPO policy rolled out for its heatmap (thesis Fig. 4.4: 100)."""
+
+LEFT_RIGHT_TASKS = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
+SETUPS = ("none", "full", "ot")
+AGENT_COUNTS = (2, 4, 6)
+
+
+@dataclasses.dataclass(frozen=True)
+class Sizes:
+    """How big each experiment is (the full thesis settings, or the quick reduction)."""
+
+    ppo_seeds: tuple[int, ...]
+    ppo_steps: int  # per room
+    ppo_eval_episodes: int
+    left_right_seeds: tuple[int, ...]
+    left_right_steps: int  # total, both agents
+    multicolor_seeds: tuple[int, ...]
+    multicolor_steps: int  # total, all agents
+    eval_points: int  # evaluations per SAC run
+    eval_episodes: int
+
+
+FULL = Sizes(
+    ppo_seeds=THESIS_PPO_SEEDS, ppo_steps=100_000, ppo_eval_episodes=100,
+    left_right_seeds=(0, 1), left_right_steps=100_000,
+    multicolor_seeds=(0, 1, 2, 3), multicolor_steps=100_000,
+    eval_points=25, eval_episodes=10,
+)
+"""The thesis's settings: Table 4.2 / 4.5, five PPO seeds, two left-right seeds, four multicolor."""
+
+QUICK = Sizes(
+    ppo_seeds=THESIS_PPO_SEEDS[:2], ppo_steps=15_000, ppo_eval_episodes=100,
+    left_right_seeds=(0, 1), left_right_steps=4_000,
+    multicolor_seeds=(0, 1), multicolor_steps=6_000,
+    eval_points=10, eval_episodes=5,
+)
+"""Reduced for ``--quick`` (measured to fit 15 minutes on 2 cores, see docs/reproduce.md)."""
+
+
+def _eval_every(total_steps: int, n_tasks: int, points: int) -> int:
+    return max(1, (total_steps // n_tasks) // points)
+
+
+def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]:
+    """The runs of experiment ``name`` (one of :data:`EXPERIMENTS`) under the sweep dir ``out``.
+
+    ``toy`` has no runs (it is computed directly) and returns ``[]``.
+    """
+    from otshare.config import TrainConfig
+    from otshare.experiments.presets import PRESETS
+
+    if name not in EXPERIMENTS:
+        raise ValueError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
+    sizes = QUICK if quick else FULL
+    prefix = "quick-" if quick else ""
+    root = Path(out) / name
+    specs: list[RunSpec] = []
+    if name == "ppo-corner":
+        for setting, task in CORNER_TASKS.items():
+            for seed in sizes.ppo_seeds:
+                cfg = TrainConfig(tasks=(task,), algo="ppo", sharing="none", seed=seed,
+                                  total_steps=sizes.ppo_steps,
+                                  eval_episodes=sizes.ppo_eval_episodes)
+                run = f"{prefix}ppo-{setting}-s{seed}"
+                specs.append(RunSpec(run, cfg, root / run,
+                                     ("otshare.experiments.reproduce:visitation_post",)))
+    elif name == "left-right":
+        base = PRESETS["left-right"]
+        for sharing in SETUPS:
+            for seed in sizes.left_right_seeds:
+                cfg = dataclasses.replace(
+                    base, sharing=sharing, seed=seed, total_steps=sizes.left_right_steps,
+                    eval_every=_eval_every(sizes.left_right_steps, 2, sizes.eval_points),
+                    eval_episodes=sizes.eval_episodes)
+                run = f"{prefix}left-right-{sharing}-s{seed}"
+                specs.append(RunSpec(run, cfg, root / run))
+    elif name == "multicolor":
+        for k in AGENT_COUNTS:
+            base = PRESETS[f"multicolor-{k}"]
+            for sharing in SETUPS:
+                for seed in sizes.multicolor_seeds:
+                    cfg = dataclasses.replace(
+                        base, sharing=sharing, seed=seed, total_steps=sizes.multicolor_steps,
+                        eval_every=_eval_every(sizes.multicolor_steps, k, sizes.eval_points),
+                        eval_episodes=sizes.eval_episodes)
+                    run = f"{prefix}multicolor-{k}agents-{sharing}-s{seed}"
+                    specs.append(RunSpec(run, cfg, root / run))
+    return specs
+
+
+def visitation_post(run_dir: Path) -> None:
+    """Roll out each trained policy of a run for its state-visitation heatmap (thesis Fig. 4.4).
+
+    Writes ``visitation_task<i>.npz`` (``probs``, ``counts``, ``walls``, ``goals``, returns and
+    lengths) with :data:`VISITATION_EPISODES` episodes of the *sampled* policy (as the evaluation
+    of Table 4.3), first reset seeded with the run seed.
+    """
+    import numpy as np
+
+    from otshare.config import load_config
+    from otshare.envs.visitation import state_visitation
+    from otshare.train.policy import load_policy
+    from otshare.train.tasks import make_task_env
+
+    run_dir = Path(run_dir)
+    config = load_config(run_dir / "config.json")
+    for i, spec in enumerate(config.task_specs):
+        policy = load_policy(run_dir, i, greedy=False, seed=config.seed)
+        env = make_task_env(spec)
+        vis = state_visitation(env, policy, VISITATION_EPISODES, seed=config.seed)
+        env.close()
+        np.savez(
+            run_dir / f"visitation_task{i}.npz", probs=vis.probs, counts=vis.counts,
+            walls=vis.walls, goals=np.array([(x, y) for x, y, _ in vis.goals], dtype=np.int64),
+            goal_colors=np.array([c for _, _, c in vis.goals]),
+            episode_returns=vis.episode_returns, episode_lengths=vis.episode_lengths,
+            include_start=vis.include_start,
+        )
+
+
+def _toy(out: Path) -> None:
+    from otshare.ot.toy import toy_table
+
+    path = out / "toy" / "table.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps([r.as_dict() for r in toy_table()], indent=2) + "\n")
+
+
+def _machine() -> dict:
+    return {"platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
+
+
+def _check_only(only: str | Sequence[str] | None) -> list[str]:
+    if only is None:
+        return list(EXPERIMENTS)
+    names = [only] if isinstance(only, str) else list(only)
+    names = [n for part in names for n in part.split(",") if n]
+    unknown = [n for n in names if n not in EXPERIMENTS]
+    if unknown or not names:
+        raise ValueError(
+            f"unknown experiment {', '.join(map(repr, unknown)) or '(none given)'}; "
+            f"choose from {', '.join(EXPERIMENTS)}"
+        )
+    return [n for n in EXPERIMENTS if n in names]
+
+
+def reproduce(
+    out: Path,
+    quick: bool = False,
+    only: str | Sequence[str] | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> Path:
+    """Run the experiments (all, or ``only`` these names) into ``out`` and build the report.
+
+    Finished runs in ``out`` are skipped and interrupted ones continued, so calling it again after
+    an interruption picks up where it stopped. A full and a quick sweep cannot share ``out``.
+
+    Returns the path of ``report.md``. Failed runs do not stop the sweep; they are listed in
+    ``sweep.json`` and in the report (with their logs).
+    """
+    from otshare.experiments.report import build_report
+
+    names = _check_only(only)
+    out = Path(out)
+    sweep_path = out / SWEEP_FILE
+    previous = {}
+    if sweep_path.is_file():
+        previous = json.loads(sweep_path.read_text())
+        if bool(previous.get("quick")) != bool(quick):
+            kind = "quick" if previous.get("quick") else "full"
+            raise ValueError(
+                f"{out} holds a {kind} reproduction; use another --out for a "
+                f"{'quick' if quick else 'full'} one"
+            )
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    record = {
+        "quick": bool(quick),
+        "experiments": sorted(set(previous.get("experiments", [])) | set(names),
+                              key=EXPERIMENTS.index),
+        "started": started,
+        "backend": backend,
+        "address": address,
+        "workers": workers or os.cpu_count(),
+        "machine": _machine(),
+        "command": sys.argv,
+    }
+    sweep_path.write_text(json.dumps({**previous, **record, "finished": None}, indent=2) + "\n")
+    if "toy" in names:
+        _toy(out)
+    specs = [s for n in names for s in experiment_specs(n, out, quick)]
+    outcomes = run_all(specs, backend=backend, workers=workers, address=address,
+                       progress=progress) if specs else []
+    record["wall_time_s"] = time.perf_counter() - t0
+    record["total_wall_time_s"] = previous.get("total_wall_time_s", 0.0) + record["wall_time_s"]
+    record["first_started"] = previous.get("first_started", started)
+    record["invocations"] = previous.get("invocations", 0) + 1
+    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    old = {o["name"]: o for o in previous.get("outcomes", [])}
+    old.update({o["name"]: o for o in outcomes_table(outcomes)})
+    record["outcomes"] = list(old.values())
+    sweep_path.write_text(json.dumps({**previous, **record}, indent=2) + "\n")
+    return build_report(out)

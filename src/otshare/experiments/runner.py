@@ -1,0 +1,410 @@
+"""Run many training runs in parallel: local worker processes (default) or a Ray cluster.
+
+Each run is a :class:`RunSpec` (a name, a :class:`~otshare.config.TrainConfig` and its run
+directory) executed by :func:`otshare.train.train` in a process of its own. A sweep can be stopped
+and started again:
+
+* a run whose directory holds ``done.json`` (written after ``train`` returned) is *skipped*;
+* a run whose directory holds a started run (``config.json`` and a checkpoint or metrics) is
+  *continued* with :func:`otshare.train.resume`;
+* anything else is trained from the start.
+
+A run that raises is reported as *failed* with its log (each run's stdout and stderr go to
+``RUN_DIR/log.txt``) and the other runs go on.
+
+With several workers on a small machine every worker is limited to one thread (XLA's CPU
+thread pool, OpenMP, OpenBLAS), so that ``workers`` processes use ``workers`` cores and do not
+fight over them. The variables are set in the environment the worker process starts with, before
+it imports NumPy or JAX.
+
+This module imports neither JAX nor the trainer at import time: the spawned workers import them
+after their environment is set.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import importlib
+import json
+import os
+import sys
+import time
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+if TYPE_CHECKING:  # the real import happens in the worker, after its thread settings
+    from otshare.config import TrainConfig
+
+__all__ = [
+    "DONE_FILE",
+    "LOG_FILE",
+    "RunOutcome",
+    "RunSpec",
+    "SINGLE_THREAD_ENV",
+    "is_finished",
+    "run_all",
+    "run_one",
+]
+
+DONE_FILE = "done.json"
+"""Marker written into a run directory after ``train``/``resume`` returned (and post-processing)."""
+LOG_FILE = "log.txt"
+"""Each run's stdout and stderr."""
+
+SINGLE_THREAD_ENV: dict[str, str] = {
+    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+}
+"""Environment of a worker when several run side by side: one thread each."""
+
+Status = Literal["done", "skipped", "failed"]
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One training run of a sweep.
+
+    Attributes
+    ----------
+    name : str
+        Shown in progress and outcomes (e.g. ``quick-left-right-ot-s0``).
+    config : TrainConfig
+        What to train.
+    run_dir : Path
+        Its run directory (``train``'s ``out``).
+    post : tuple of str
+        ``"module:function"`` callables run in the worker after training, each as
+        ``function(run_dir)``, before ``done.json`` is written (e.g. state-visitation rollouts);
+        their work is therefore skipped together with the run once it is done.
+    """
+
+    name: str
+    config: TrainConfig
+    run_dir: Path
+    post: tuple[str, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOutcome:
+    """What happened to one run.
+
+    ``status``: ``done`` (trained or continued now), ``skipped`` (already finished before) or
+    ``failed`` (``error`` holds the exception's last line; ``log`` the full log).
+    ``wall_time_s`` is this execution's time (for ``skipped``: the time recorded in ``done.json``).
+    """
+
+    name: str
+    run_dir: Path
+    status: Status
+    wall_time_s: float
+    log: Path
+    error: str | None = None
+    resumed: bool = False
+
+
+def is_finished(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a finished run (its ``done.json`` marker)."""
+    return (Path(run_dir) / DONE_FILE).is_file()
+
+
+# --------------------------------------------------------------------------- the worker side
+@contextlib.contextmanager
+def _redirect_output(log: Path):
+    """Send Python's and the C level's stdout/stderr to ``log`` (appending) for the block."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    with log.open("a", buffering=1) as fh:
+        saved_fds = (os.dup(1), os.dup(2))
+        saved = (sys.stdout, sys.stderr)
+        try:
+            os.dup2(fh.fileno(), 1)
+            os.dup2(fh.fileno(), 2)
+            sys.stdout = sys.stderr = fh
+            yield fh
+        finally:
+            fh.flush()
+            sys.stdout, sys.stderr = saved
+            os.dup2(saved_fds[0], 1)
+            os.dup2(saved_fds[1], 2)
+            os.close(saved_fds[0])
+            os.close(saved_fds[1])
+
+
+def _call(target: str, run_dir: Path) -> None:
+    module, _, func = target.partition(":")
+    if not func:
+        raise ValueError(f"post step {target!r} is not 'module:function'")
+    getattr(importlib.import_module(module), func)(run_dir)
+
+
+def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
+            env: dict[str, str] | None = None) -> dict:
+    """Execute one run in this process; never raises (a failure is returned as such).
+
+    Takes and returns plain data (the config as :func:`otshare.config.config_to_dict`) so that it
+    can be shipped to a worker process or a Ray task without importing JAX first.
+    """
+    for k, v in (env or {}).items():
+        os.environ[k] = v  # XLA reads its flags when its backend starts, after this
+    root = Path(run_dir)
+    log = root / LOG_FILE
+    if is_finished(root):
+        done = json.loads((root / DONE_FILE).read_text())
+        return {"name": name, "run_dir": run_dir, "status": "skipped",
+                "wall_time_s": float(done.get("wall_time_s", 0.0)), "log": str(log)}
+    t0 = time.perf_counter()
+    resumed = False
+    try:
+        with _redirect_output(log):
+            print(f"=== {name}: started {time.strftime('%Y-%m-%d %H:%M:%S')} pid {os.getpid()}",
+                  flush=True)
+            from otshare.config import config_from_dict, config_to_dict
+            from otshare.train.loop import RunPaths, resume, train
+
+            cfg = config_from_dict(config)
+            paths = RunPaths(root)
+            started = paths.config.is_file() and (
+                paths.checkpoint.exists() or paths.metrics.exists())
+            if started:
+                saved = json.loads(paths.config.read_text())
+                if saved != json.loads(json.dumps(config_to_dict(cfg))):  # tuples as lists
+                    raise ValueError(
+                        f"{root} holds a run with a different config; remove it or choose "
+                        "another output directory"
+                    )
+                resumed = True
+                print("continuing from the last checkpoint", flush=True)
+                resume(root, progress=True)
+            else:
+                train(cfg, root, progress=True)
+            for target in post:
+                _call(target, root)
+            wall = time.perf_counter() - t0
+            (root / DONE_FILE).write_text(json.dumps({
+                "name": name, "wall_time_s": wall, "resumed": resumed,
+                "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            }, indent=2) + "\n")
+            print(f"=== {name}: done in {wall:.1f} s", flush=True)
+        return {"name": name, "run_dir": run_dir, "status": "done", "wall_time_s": wall,
+                "log": str(log), "resumed": resumed}
+    except BaseException as err:  # noqa: BLE001 - a run's failure must not stop the sweep
+        if isinstance(err, KeyboardInterrupt):
+            raise
+        try:
+            with log.open("a") as fh:
+                fh.write(traceback.format_exc())
+        except OSError:
+            pass
+        last = f"{type(err).__name__}: {err}".splitlines()[0]
+        return {"name": name, "run_dir": run_dir, "status": "failed",
+                "wall_time_s": time.perf_counter() - t0, "log": str(log), "error": last,
+                "resumed": resumed}
+
+
+def _init_worker(env: dict[str, str]) -> None:
+    os.environ.update(env)
+
+
+# --------------------------------------------------------------------------- the driver side
+@contextlib.contextmanager
+def _environ(env: dict[str, str]):
+    """Temporarily set ``env`` in this process (inherited by the processes started meanwhile)."""
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+class _Progress:
+    def __init__(self, total: int, enabled: bool):
+        self.enabled = enabled
+        self.total = total
+        self._p = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                                       TimeElapsedColumn)
+
+            self._p = Progress(TextColumn("[bold]runs[/]"), BarColumn(), MofNCompleteColumn(),
+                               TimeElapsedColumn(), TextColumn("{task.fields[last]}"),
+                               console=Console(stderr=True))
+            self._p.__enter__()
+            self._task = self._p.add_task("runs", total=self.total, last="")
+        return self
+
+    def advance(self, outcome: RunOutcome) -> None:
+        if not self.enabled:
+            return
+        colour = {"done": "green", "skipped": "cyan", "failed": "red"}[outcome.status]
+        extra = f" ({outcome.error}; log: {outcome.log})" if outcome.error else ""
+        self._p.console.print(
+            f"[{colour}]{outcome.status}[/] {outcome.name} {outcome.wall_time_s:.0f} s{extra}",
+            highlight=False)
+        self._p.update(self._task, advance=1, last=outcome.name)
+
+    def __exit__(self, *exc):
+        if self._p is not None:
+            self._p.__exit__(*exc)
+        return False
+
+
+def _outcome(d: dict) -> RunOutcome:
+    return RunOutcome(name=d["name"], run_dir=Path(d["run_dir"]), status=d["status"],
+                      wall_time_s=float(d["wall_time_s"]), log=Path(d["log"]),
+                      error=d.get("error"), resumed=bool(d.get("resumed", False)))
+
+
+def _payload(spec: RunSpec) -> tuple:
+    from otshare.config import config_to_dict
+
+    return (spec.name, config_to_dict(spec.config), str(Path(spec.run_dir).resolve()),
+            tuple(spec.post))
+
+
+def run_all(
+    specs: Sequence[RunSpec],
+    backend: Literal["local", "ray"] = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    progress: bool = True,
+) -> list[RunOutcome]:
+    """Execute every run of ``specs``, each in its own process; return their outcomes in order.
+
+    Parameters
+    ----------
+    specs : sequence of RunSpec
+        Run directories must be distinct.
+    backend : {"local", "ray"}
+        ``local``: a process pool (spawn start method: JAX is not fork-safe) on this machine.
+        ``ray``: one Ray task per run (``num_cpus=1``), on the cluster at ``address`` or on a local
+        Ray instance started here if ``address`` is None (``pip install ray``). On a cluster the
+        run directories must be on a file system every node sees.
+    workers : int, optional
+        Local backend: number of worker processes (default ``os.cpu_count()``, at most the
+        number of runs to execute). Ignored by Ray (which schedules by its CPUs).
+    address : str, optional
+        Ray cluster address (e.g. ``ray://head:10001`` or ``auto``); local backend: must be None.
+    progress : bool
+        Show a rich progress bar of runs done / total and one line per finished run.
+
+    Returns
+    -------
+    list of RunOutcome
+        Failed runs are returned, not raised.
+    """
+    specs = list(specs)
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if backend == "local" and address is not None:
+        raise ValueError("address is for the ray backend; drop it or use backend='ray'")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    dirs = [Path(s.run_dir).resolve() for s in specs]
+    if len(set(dirs)) != len(dirs):
+        dup = next(d for d in dirs if dirs.count(d) > 1)
+        raise ValueError(f"two runs share the run directory {dup}; give each its own")
+    results: dict[int, RunOutcome] = {}
+    todo = []
+    with _Progress(len(specs), progress) as bar:
+        for i, spec in enumerate(specs):
+            if is_finished(spec.run_dir):
+                d = run_one(spec.name, {}, str(Path(spec.run_dir).resolve()))
+                results[i] = _outcome(d)
+                bar.advance(results[i])
+            else:
+                todo.append(i)
+        if todo:
+            run = _run_local if backend == "local" else _run_ray
+            for i, outcome in run([specs[i] for i in todo], todo, workers, address):
+                results[i] = outcome
+                bar.advance(outcome)
+    return [results[i] for i in range(len(specs))]
+
+
+def _run_local(specs: list[RunSpec], index: list[int], workers: int | None, address):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    n = min(workers or os.cpu_count() or 1, len(specs))
+    env = SINGLE_THREAD_ENV if n > 1 else {}
+    payloads = [_payload(s) for s in specs]
+    ctx = multiprocessing.get_context("spawn")
+    # The environment is set around the pool's start so that the workers begin with it
+    # (OpenBLAS and XLA read it when they load); the initializer sets it again in the worker.
+    with _environ(env):
+        pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_worker,
+                                   initargs=(env,))
+        futures = {pool.submit(run_one, *p, env): k for k, p in enumerate(payloads)}
+    try:
+        for fut in as_completed(futures):
+            k = futures[fut]
+            try:
+                d = fut.result()
+            except BrokenProcessPool as err:  # a worker died (e.g. killed, out of memory)
+                d = {"name": specs[k].name, "run_dir": payloads[k][2], "status": "failed",
+                     "wall_time_s": 0.0, "log": str(Path(payloads[k][2]) / LOG_FILE),
+                     "error": f"worker process died: {err}"}
+            yield index[k], _outcome(d)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise ValueError(
+            "backend='ray' needs Ray: pip install ray (or pip install 'otshare[ray]')"
+        ) from None
+    return ray
+
+
+def _run_ray(specs: list[RunSpec], index: list[int], workers, address: str | None):
+    ray = _import_ray()
+    started_here = False
+    if not ray.is_initialized():
+        if address is None:
+            ray.init(include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+        started_here = True
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(run_one).options(
+            runtime_env={"env_vars": SINGLE_THREAD_ENV})
+        payloads = [_payload(s) for s in specs]
+        refs = {remote.remote(*p, SINGLE_THREAD_ENV): k for k, p in enumerate(payloads)}
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            k = refs[ready[0]]
+            try:
+                d = ray.get(ready[0])
+            except Exception as err:  # noqa: BLE001 - the task's process died
+                d = {"name": specs[k].name, "run_dir": payloads[k][2], "status": "failed",
+                     "wall_time_s": 0.0, "log": str(Path(payloads[k][2]) / LOG_FILE),
+                     "error": f"ray task failed: {type(err).__name__}: {err}".splitlines()[0]}
+            yield index[k], _outcome(d)
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def outcomes_table(outcomes: Sequence[RunOutcome]) -> list[dict[str, Any]]:
+    """Outcomes as plain rows (for JSON)."""
+    return [{**dataclasses.asdict(o), "run_dir": str(o.run_dir), "log": str(o.log)}
+            for o in outcomes]

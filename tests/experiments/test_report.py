@@ -1,0 +1,188 @@
+"""The report built from a small synthetic fixture of results (no training)."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from otshare.config import TrainConfig, config_to_dict
+from otshare.experiments.report import build_report
+from otshare.experiments.reproduce import CORNER_TASKS
+from otshare.experiments.presets import multicolor_task_labels
+
+STEPS = np.arange(1, 13) * 100  # total steps of 12 evaluations
+
+
+def _write_csv(path, rows):
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _run(root, name, config, curves, sharing=None, done=True):
+    """curves: (tasks, steps) eval returns at STEPS."""
+    d = root / name
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(json.dumps(config_to_dict(config)))
+    rows = [{"task": t, "task_index": i, "agent_step": int(s) // len(config.tasks),
+             "total_step": int(s), "eval_return": float(curves[i][k]), "eval_success": 1.0}
+            for k, s in enumerate(STEPS) for i, t in enumerate(config.tasks)]
+    _write_csv(d / "metrics.csv", rows)
+    if sharing is not None:
+        _write_csv(d / "sharing.csv", sharing)
+    if done:
+        (d / "done.json").write_text(json.dumps({"wall_time_s": 1.0}))
+    return d
+
+
+def _sac(tasks, sharing, seed):
+    return TrainConfig(tasks=tasks, sharing=sharing, seed=seed, total_steps=int(STEPS[-1]))
+
+
+def _left_right(root):
+    rng = np.random.default_rng(0)
+    tasks = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
+    for seed in (0, 1):
+        noise = lambda: rng.normal(0, 0.01, size=(2, STEPS.size))  # noqa: E731
+        _run(root, f"quick-left-right-none-s{seed}", _sac(tasks, "none", seed),
+             0.5 + noise())
+        _run(root, f"quick-left-right-ot-s{seed}", _sac(tasks, "ot", seed),
+             np.minimum(1.0, STEPS / 300.0) + noise())
+        _run(root, f"quick-left-right-full-s{seed}", _sac(tasks, "full", seed),
+             0.5 + 0.4 * (np.arange(STEPS.size) % 2) + noise())
+
+
+def _multicolor(root):
+    rng = np.random.default_rng(1)
+    for k in (2, 4):
+        tasks = multicolor_task_labels(k)
+        for seed in (0, 1):
+            for s, gain in (("none", 0.0), ("full", 0.2), ("ot", 0.4 if k == 2 else 0.05)):
+                base = np.minimum(1.0, STEPS / STEPS[-1] * 1.5)
+                early = gain * np.exp(-STEPS / 300.0)
+                curves = np.clip(base + early, 0, 1) + rng.normal(0, 0.01, (k, STEPS.size))
+                sharing = None
+                if k == 2 and s == "ot":
+                    bump = np.exp(-((STEPS - STEPS[-1] / 2) / 250.0) ** 2)
+                    sharing = [{"total_step": int(st), "agent_step": int(st) // 2, "task": a,
+                                "other": b, "share_weight": 0.5, "d_self": 1.0,
+                                "d_share": 1.0 + bump[j] + rng.normal(0, 0.01), "updates": 10}
+                               for j, st in enumerate(STEPS)
+                               for a, b in ((tasks[0], tasks[1]), (tasks[1], tasks[0]))]
+                _run(root, f"quick-multicolor-{k}agents-{s}-s{seed}", _sac(tasks, s, seed),
+                     curves, sharing)
+
+
+def _ppo(root):
+    for setting, task in CORNER_TASKS.items():
+        goal = {"TopLeft": (1, 1), "TopRight": (5, 1), "BottomRight": (5, 5)}[setting]
+        for seed, ret in ((456, 0.96), (579, 0.0 if setting == "TopRight" else 0.97)):
+            cfg = TrainConfig(tasks=(task,), algo="ppo", sharing="none", seed=seed,
+                              total_steps=1200, eval_episodes=100)
+            d = root / f"quick-ppo-{setting}-s{seed}"
+            d.mkdir(parents=True)
+            (d / "config.json").write_text(json.dumps(config_to_dict(cfg)))
+            _write_csv(d / "metrics.csv", [{"task": task, "task_index": 0, "agent_step": 1200,
+                                            "total_step": 1200, "eval_return": ret,
+                                            "eval_success": float(ret > 0)}])
+            walls = np.zeros((7, 7), bool)
+            walls[[0, -1], :] = walls[:, [0, -1]] = True
+            probs = np.zeros((7, 7))
+            x, y = (3, 3)
+            while (x, y) != goal:  # a straight path from the centre: vertical, then horizontal
+                if y != goal[1]:
+                    y += int(np.sign(goal[1] - y))
+                else:
+                    x += int(np.sign(goal[0] - x))
+                probs[x, y] += 1
+            probs /= probs.sum()
+            np.savez(d / "visitation_task0.npz", probs=probs, counts=(probs * 100).astype(int),
+                     walls=walls, goals=np.array([goal]), goal_colors=np.array(["green"]),
+                     episode_returns=np.full(100, ret), episode_lengths=np.full(100, 4),
+                     include_start=False)
+            (d / "done.json").write_text("{}")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sweep")
+    _left_right(root / "left-right")
+    _multicolor(root / "multicolor")
+    _ppo(root / "ppo-corner")
+    path = build_report(root)
+    return root, path.read_text(), json.loads((root / "report.json").read_text())
+
+
+def _verdict(claims, text):
+    hits = [c["verdict"] for c in claims if text in c["claim"]]
+    assert hits, f"no claim containing {text!r}"
+    return hits
+
+
+def test_report_files_and_missing_experiment(report):
+    root, text, _ = report
+    for fig in ("fig4_4_heatmaps", "fig4_6_left_right", "fig4_8_multicolor", "fig4_9_ot_distance"):
+        assert (root / "figures" / f"{fig}.png").stat().st_size > 1000
+    toy = text.split("## Toy example")[1].split("##")[0]
+    assert "not run" in toy  # no toy/table.json in the fixture
+
+
+def test_quick_is_labelled_everywhere(report):
+    _, text, data = report
+    assert data["quick"]
+    assert text.splitlines()[0].startswith("# ") and "QUICK" in text.splitlines()[0]
+    captions = [line for line in text.splitlines() if line.startswith(("*", "!["))
+                and not line.startswith("**")]
+    assert captions and all("QUICK" in line for line in captions)
+
+
+def test_verdicts_follow_the_fixture(report):
+    _, _, data = report
+    claims = data["claims"]
+    assert _verdict(claims, "no sharing plateaus at 0.5") == ["reproduced"]
+    assert _verdict(claims, "OT sharing performs better") == ["reproduced"]
+    assert _verdict(claims, "full sharing is unstable") == ["reproduced"]
+    assert _verdict(claims, "peaks in the middle") == ["reproduced"]
+    early = _verdict(claims, "sharing (ot) converges faster")
+    assert early[0] == "reproduced"  # 2 agents: gain 0.4
+    assert _verdict(claims, "less effective when the number of agents") == ["reproduced"]
+    assert _verdict(claims, "in some seeds the agent fails") == ["inconclusive"] or \
+        _verdict(claims, "in some seeds the agent fails") == ["reproduced"]
+    # BottomRight path (3,3)->(3,5)->(5,5) vs TopLeft: further than TopRight is
+    assert _verdict(claims, "BottomRight is further from TopLeft") == ["reproduced"]
+    assert {c["verdict"] for c in claims} <= {"reproduced", "not reproduced", "inconclusive"}
+
+
+def test_tables_hold_ours_beside_the_thesis(report):
+    _, text, data = report
+    assert "| TopLeft (thesis) | 0.967 | 0.974 |" in text
+    assert "0.000 / 0.000" in text  # a self pair beside the thesis's zero
+    t44 = data["data"]["table_4_4"]
+    assert t44["TopLeft-TopLeft"]["WD"] == pytest.approx(0.0)
+    assert t44["TopLeft-BottomRight"]["WD"] > t44["TopLeft-TopRight"]["WD"]
+
+
+def test_partial_sweep_and_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        build_report(tmp_path / "nothing")
+    with pytest.raises(FileNotFoundError, match="holds no results"):
+        build_report(tmp_path)
+    # only an unfinished left-right run: reported as left out, every experiment "not run"
+    tasks = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
+    _run(tmp_path / "left-right", "left-right-ot-s0",
+         TrainConfig(tasks=tasks, total_steps=10 * int(STEPS[-1])), np.ones((2, STEPS.size)),
+         done=False)
+    text = build_report(tmp_path).read_text()
+    assert "QUICK" not in text
+    assert "1 unfinished run(s) left out" in text
+    assert text.count("not run") >= 4
+
+
+def test_single_run_directory(tmp_path):
+    tasks = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
+    d = _run(tmp_path, "run", TrainConfig(tasks=tasks, total_steps=int(STEPS[-1])),
+             np.ones((2, STEPS.size)), done=False)
+    text = build_report(d).read_text()
+    assert "## Run run" in text and (d / "figures" / "learning_curve.png").is_file()

@@ -1,0 +1,47 @@
+"""The experiment definitions (no training)."""
+
+import pytest
+
+from otshare.experiments import reproduce as R
+
+
+def test_full_experiments_follow_the_thesis(tmp_path):
+    ppo = R.experiment_specs("ppo-corner", tmp_path)
+    assert len(ppo) == 15  # 3 rooms x 5 seeds, Table 4.3
+    assert {s.config.seed for s in ppo} == set(R.THESIS_PPO_SEEDS)
+    assert all(s.config.algo == "ppo" and s.config.total_steps == 100_000
+               and s.config.eval_episodes == 100 for s in ppo)
+    lr = R.experiment_specs("left-right", tmp_path)
+    assert len(lr) == 6 and {s.config.sharing for s in lr} == {"none", "full", "ot"}
+    mc = R.experiment_specs("multicolor", tmp_path)
+    assert len(mc) == 36  # 3 agent counts x 3 setups x 4 seeds
+    assert {len(s.config.tasks) for s in mc} == {2, 4, 6}
+    assert all(s.config.total_steps == 100_000 for s in mc)
+    assert R.experiment_specs("toy", tmp_path) == []
+    assert not any(s.name.startswith("quick") for s in ppo + lr + mc)
+    assert len({s.run_dir for s in ppo + lr + mc}) == 57
+
+
+def test_quick_is_labelled_and_smaller(tmp_path):
+    for name in R.EXPERIMENTS:
+        full = R.experiment_specs(name, tmp_path)
+        quick = R.experiment_specs(name, tmp_path, quick=True)
+        assert all(s.name.startswith("quick-") and s.run_dir.name.startswith("quick-")
+                   for s in quick)
+        assert sum(s.config.total_steps for s in quick) < sum(s.config.total_steps for s in full) or not full
+
+
+def test_unknown_experiment(tmp_path):
+    with pytest.raises(ValueError, match="unknown experiment 'nope'"):
+        R.experiment_specs("nope", tmp_path)
+    with pytest.raises(ValueError, match="choose from toy, ppo-corner, left-right, multicolor"):
+        R.reproduce(tmp_path, only="nope")
+
+
+def test_reproduce_toy_only_builds_a_report(tmp_path):
+    path = R.reproduce(tmp_path, only="toy", progress=False)
+    text = path.read_text()
+    assert "Table 4.1" in text and "3.2000" in text
+    assert "## Left and right rooms" in text and "not run" in text
+    with pytest.raises(ValueError, match="holds a full reproduction"):
+        R.reproduce(tmp_path, quick=True, only="toy")
