@@ -8,7 +8,8 @@ from typing import Callable, Literal, NamedTuple
 import numpy as np
 import ot
 
-from otshare.ot import max_sliced_wasserstein, random_directions, sliced_wasserstein_sorted
+from otshare.ot import max_sliced_wasserstein, random_directions
+from otshare.ot.sliced import sliced_from_sorted, sorted_projections
 
 __all__ = [
     "ShareDecision",
@@ -74,9 +75,10 @@ BatchDistance = Callable[
 def _sliced(config: SharingConfig) -> BatchDistance:
     def distance(anchor, positive, negative, rng):
         theta = random_directions(config.n_projections, anchor.shape[1], rng, dtype=np.float32)
+        pa = sorted_projections(anchor, theta)  # projected and sorted once for both distances
         return (
-            sliced_wasserstein_sorted(anchor, positive, theta),
-            sliced_wasserstein_sorted(anchor, negative, theta),
+            sliced_from_sorted(pa, sorted_projections(positive, theta)),
+            sliced_from_sorted(pa, sorted_projections(negative, theta)),
         )
 
     return distance

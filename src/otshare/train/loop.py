@@ -397,6 +397,16 @@ def _features(t: Transitions, kind: str) -> np.ndarray:
 
 def _run(config: TrainConfig, paths: RunPaths, state: RunState, labels: list[str],
          progress: bool, on_eval: Callback | None) -> RunState:
+    # NumPy's BLAS (the sliced projections) otherwise starts threads that spin against XLA's on
+    # the same cores: whole runs were 6-7x slower on a loaded 2-core machine (benchmarks/NOTES.md).
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run_rounds(config, paths, state, labels, progress, on_eval)
+
+
+def _run_rounds(config: TrainConfig, paths: RunPaths, state: RunState, labels: list[str],
+                progress: bool, on_eval: Callback | None) -> RunState:
     n = len(labels)
     rule = make_rule(config.sharing, config.ot)
     cfg = config.sac
