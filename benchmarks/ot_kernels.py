@@ -61,6 +61,7 @@ import ot
 from jax.scipy.special import logsumexp
 
 from otshare.ot import random_directions, sliced_wasserstein_sorted
+from otshare.sharing import SharingConfig, make_rule
 from otshare.ot.kernels import (
     cost_matrix_jax,
     sinkhorn_distance_jax,
@@ -245,7 +246,13 @@ def bench_sliced(n, d, L, *, repeats, min_time):
     gen_exp = np.random.default_rng(2)
     xj, yj, dj = jnp.asarray(x), jnp.asarray(y), jnp.asarray(dirs)
     sw_jax = jax.jit(partial(sliced_wasserstein_jax, p=1.0))
+    # The trainer's rule for a 2-task round: 2 pairs, D_self and D_share each = 4 distances.
+    rule = make_rule("ot", SharingConfig(n_projections=L))
+    rule_pool = make_rule("ot", SharingConfig(n_projections=L, direction_pool=65_536))
+    anchors, positives, negatives = np.stack([x, y]), np.stack([y, x]), np.stack([y, x])
     funcs = {
+        "train_rule_2pairs": lambda: rule(anchors, positives, negatives, gen),
+        "train_rule_pool_2pairs": lambda: rule_pool(anchors, positives, negatives, gen),
         "pot_p1": lambda: ot.sliced_wasserstein_distance(x, y, n_projections=L, seed=0, p=1),
         "pot_p1_f64": lambda: ot.sliced_wasserstein_distance(x64, y64, n_projections=L, seed=0, p=1),
         "pot_p2": lambda: ot.sliced_wasserstein_distance(x, y, n_projections=L, seed=0),
@@ -279,6 +286,10 @@ def bench_sliced(n, d, L, *, repeats, min_time):
             "rel_diff_jax_vs_pot": rel(jval, ref),
             "rel_diff_exp_jax_hostsort_vs_pot": rel(cb, ref),
         },
+        "train_rule_ms_per_distance": t["train_rule_2pairs"]["median_ms"] / 4,
+        "speedup_train_rule_vs_pot_best": pot_best / (t["train_rule_2pairs"]["median_ms"] / 4),
+        "speedup_train_rule_pool_vs_pot_best": pot_best
+        / (t["train_rule_pool_2pairs"]["median_ms"] / 4),
         "speedup_host_fresh_vs_pot_best": pot_best / t["host_fresh"]["median_ms"],
         "speedup_host_fresh_vs_pot_p1_f32": t["pot_p1"]["median_ms"] / t["host_fresh"]["median_ms"],
         "speedup_host_pre_vs_pot_best": pot_best / t["host_pre"]["median_ms"],
@@ -451,17 +462,19 @@ def fmt(ms: float) -> str:
 
 def sliced_table(rows) -> str:
     head = (
-        "| n | d | L | POT p=1 f32 | POT p=1 f64 | POT p=2 | host, fresh dirs (training) | "
-        "host, fixed dirs | JAX jit | speedup training vs best POT | exp: host f32 rows | "
-        "exp: host pool dirs | exp: JAX+host sort |\n" + "|---" * 13 + "|\n"
+        "| n | d | L | POT p=1 f32 | POT p=1 f64 | POT p=2 | training rule, per distance | "
+        "speedup training vs best POT | host, fresh dirs | "
+        "host, fixed dirs | JAX jit | exp: host f32 rows | "
+        "exp: host pool dirs | exp: JAX+host sort |\n" + "|---" * 14 + "|\n"
     )
     body = ""
     for r in rows:
         t = {k: v["median_ms"] for k, v in r["times"].items()}
         body += (
             f"| {r['n']} | {r['d']} | {r['L']} | {fmt(t['pot_p1'])} | {fmt(t['pot_p1_f64'])} | "
-            f"{fmt(t['pot_p2'])} | {fmt(t['host_fresh'])} | {fmt(t['host_pre'])} | "
-            f"{fmt(t['jax_pre'])} | {r['speedup_host_fresh_vs_pot_best']:.1f}x | "
+            f"{fmt(t['pot_p2'])} | {fmt(r['train_rule_ms_per_distance'])} | "
+            f"{r['speedup_train_rule_vs_pot_best']:.1f}x | {fmt(t['host_fresh'])} | "
+            f"{fmt(t['host_pre'])} | {fmt(t['jax_pre'])} | "
             f"{fmt(t['exp_host_fresh_f32rows'])} | {fmt(t['exp_host_pool'])} | "
             f"{fmt(t['exp_jax_hostsort_pre'])} |\n"
         )
@@ -549,26 +562,33 @@ def main(argv=None) -> int:
     s_t = next(r for r in sliced_rows if (r["n"], r["d"], r["L"]) == (tc["n"], tc["d"], tc["L"]))
     k_t = [r for r in sink_rows if (r["n"], r["d"]) == (tc["n"], tc["d"]) and r["both_converged"]]
     k_best = min(k_t, key=lambda r: r["speedup_solver"]) if k_t else None
+    # The reg training uses: SharingConfig.sinkhorn_reg (relative to the median cost).
+    train_frac = SharingConfig().sinkhorn_reg
+    k_train = next((r for r in k_t if r["reg_fraction_of_median_cost"] == train_frac), None)
     targets = [
         {
-            "name": "sliced SW_1 as training computes it (host kernel, fresh directions each call) "
-            "vs best of POT p=1 float32/float64, n=256 d=147 L=50: speedup",
-            "value": round(s_t["speedup_host_fresh_vs_pot_best"], 2),
+            "name": "sliced SW_1 as training computes it (the trainer's batched ot rule of a "
+            "2-task round, fresh directions, time per distance) vs best of POT p=1 "
+            "float32/float64, n=256 d=147 L=50: speedup",
+            "value": round(s_t["speedup_train_rule_vs_pot_best"], 2),
             "target": SLICED_TARGET,
-            "met": s_t["speedup_host_fresh_vs_pot_best"] >= SLICED_TARGET,
+            "met": s_t["speedup_train_rule_vs_pot_best"] >= SLICED_TARGET,
         },
         {
             "name": "Sinkhorn sinkhorn_log_jax vs POT sinkhorn2 log solver (same float32 cost "
-            "matrix, cost build in neither), n=256 d=147, smallest speedup over the regs where "
-            f"both converged (reg={k_best['reg']:.4g} = {k_best['reg_fraction_of_median_cost']} "
-            "x median cost)"
-            if k_best
-            else "Sinkhorn n=256 d=147: no reg where both converged",
-            "value": round(k_best["speedup_solver"], 2) if k_best else None,
+            f"matrix, cost build in neither), n=256 d=147, at the reg training uses "
+            f"({train_frac} x median cost), both converged"
+            if k_train
+            else "Sinkhorn n=256 d=147: training's reg did not converge for both",
+            "value": round(k_train["speedup_solver"], 2) if k_train else None,
             "target": SINKHORN_TARGET,
-            "met": bool(k_best and k_best["speedup_solver"] >= SINKHORN_TARGET),
+            "met": bool(k_train and k_train["speedup_solver"] >= SINKHORN_TARGET),
         },
     ]
+    worst_sinkhorn = (
+        {"reg_fraction_of_median_cost": k_best["reg_fraction_of_median_cost"],
+         "speedup_solver": k_best["speedup_solver"]} if k_best else None
+    )
     # Information only (the verdicts above use medians): best-repeat ratios, less hit by load.
     s_t_t = s_t["times"]
     min_ratios = {
@@ -611,6 +631,7 @@ def main(argv=None) -> int:
         "sinkhorn": sink_rows,
         "sinkhorn_target_case_profile": extra,
         "targets": targets,
+        "sinkhorn_smallest_speedup_over_converged_regs": worst_sinkhorn,
         "info_min_time_ratios": min_ratios,
         "machine_contended": max(load_start[0], os.getloadavg()[0]) > 0.5 * (os.cpu_count() or 1),
         "wall_s": round(time.perf_counter() - started, 1),

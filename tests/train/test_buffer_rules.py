@@ -33,10 +33,27 @@ def test_sampling_empty_buffers_is_an_error():
 
 
 def test_ot_weight_clips_and_handles_zero():
-    assert ot_weight(1.0, 2.0, 1.0) == 0.5
-    assert ot_weight(3.0, 2.0, 1.0) == 1.0
+    np.testing.assert_array_equal(
+        ot_weight([1.0, 3.0, 0.5, 0.0], [2.0, 2.0, 0.0, 0.0], 1.0), [0.5, 1.0, 1.0, 1.0]
+    )
     assert ot_weight(3.0, 2.0, 2.0) == 1.5
-    assert ot_weight(0.5, 0.0, 1.0) == 1.0
+
+
+def test_batched_sliced_rule_equals_the_per_pair_kernel():
+    # One projection of all pairs must give sliced_wasserstein_sorted of each pair.
+    from otshare.ot import random_directions, sliced_wasserstein_sorted
+
+    data = np.random.default_rng(3).normal(size=(3, 4, 64, 10)).astype(np.float32)
+    anchor, positive, negative = data[0], data[1], data[2] + 1.0
+    dec = make_rule("ot", SharingConfig(n_projections=20))(
+        anchor, positive, negative, np.random.default_rng(7))
+    theta = random_directions(20, 10, np.random.default_rng(7), dtype=np.float32)
+    for i in range(4):
+        assert dec.d_self[i] == pytest.approx(
+            sliced_wasserstein_sorted(anchor[i], positive[i], theta), rel=1e-5)
+        assert dec.d_share[i] == pytest.approx(
+            sliced_wasserstein_sorted(anchor[i], negative[i], theta), rel=1e-5)
+    np.testing.assert_allclose(dec.weight, np.minimum(dec.d_self / dec.d_share, 1.0))
 
 
 def _random_obs(env_id, n, seed, **kwargs):
@@ -60,19 +77,38 @@ def test_ot_rule_near_one_for_identical_tasks_and_lower_for_different(distance):
     other_pool = _random_obs("OTShare/MultiColorRoom-v0", 3000, seed=2, n_goals=6)
     same, diff = [], []
     for _ in range(5):
-        a, p, s = (pool[rng.integers(len(pool), size=256)] for _ in range(3))
-        o = other_pool[rng.integers(len(other_pool), size=256)]
-        same.append(rule(a, p, s, rng).weight)
-        diff.append(rule(a, p, o, rng).weight)
+        a, p, s = (pool[rng.integers(len(pool), size=(1, 256))] for _ in range(3))
+        o = other_pool[rng.integers(len(other_pool), size=(1, 256))]
+        same.append(rule(a, p, s, rng).weight[0])
+        diff.append(rule(a, p, o, rng).weight[0])
     assert np.mean(same) > 0.85
     assert np.mean(diff) < 0.75 * np.mean(same)
 
 
 def test_none_and_full_rules():
-    x = np.zeros((4, 3), np.float32)
+    x = np.zeros((2, 4, 3), np.float32)
     rng = np.random.default_rng(0)
-    assert make_rule("none")(x, x, x, rng).weight == 0.0
-    assert make_rule("full")(x, x, x, rng).weight == 1.0
+    np.testing.assert_array_equal(make_rule("none")(x, x, x, rng).weight, [0.0, 0.0])
+    np.testing.assert_array_equal(make_rule("full")(x, x, x, rng).weight, [1.0, 1.0])
     assert set(RULES) == {"none", "full", "ot"}
     with pytest.raises(ValueError, match="sharing rule must be one of"):
         make_rule("half")
+
+
+def test_direction_pool_option_gives_unit_directions_and_a_close_estimate():
+    from otshare.sharing.rules import _direction_source
+
+    rng = np.random.default_rng(0)
+    draw = _direction_source(SharingConfig(n_projections=50, direction_pool=4096))
+    theta = draw(10, rng)
+    assert theta.shape == (10, 50)
+    np.testing.assert_allclose(np.linalg.norm(theta, axis=0), 1.0, rtol=1e-5)
+    assert len({tuple(c) for c in theta.T}) == 50  # distinct directions within an update
+    # The pooled estimator averages to the fresh one (same data, many updates).
+    data = np.random.default_rng(1).normal(size=(3, 1, 128, 10)).astype(np.float32)
+    data[2] += 0.5
+    fresh = make_rule("ot", SharingConfig())
+    pooled = make_rule("ot", SharingConfig(direction_pool=4096))
+    f = np.mean([fresh(*data, rng).d_share[0] for _ in range(200)])
+    p = np.mean([pooled(*data, rng).d_share[0] for _ in range(200)])
+    assert p == pytest.approx(f, rel=0.03)

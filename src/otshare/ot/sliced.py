@@ -21,8 +21,6 @@ __all__ = [
     "random_directions",
     "sliced_wasserstein",
     "sliced_wasserstein_sorted",
-    "sorted_projections",
-    "sliced_from_sorted",
     "max_sliced_wasserstein",
 ]
 
@@ -68,19 +66,8 @@ def sliced_wasserstein_sorted(
     p : float
         Order (root taken).
     """
-    return sliced_from_sorted(sorted_projections(x, directions), sorted_projections(y, directions), p)
-
-
-def sorted_projections(x: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """``x`` projected on every direction, each column sorted: shape (n, L)."""
-    return np.sort(x @ directions, axis=0)
-
-
-def sliced_from_sorted(px: np.ndarray, py: np.ndarray, p: float = 1.0) -> float:
-    """The sort-and-match sliced distance from two (n, L) outputs of :func:`sorted_projections`.
-
-    Lets a caller that compares one set with several others project and sort it once.
-    """
+    px = np.sort(x @ directions, axis=0)
+    py = np.sort(y @ directions, axis=0)
     diff = np.abs(px - py)
     if p == 1:
         return float(diff.mean(dtype=np.float64))

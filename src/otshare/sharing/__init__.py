@@ -1,9 +1,11 @@
 """Sharing rules: how much an agent learns from a batch of another task's transitions.
 
 A rule is a function ``rule(anchor, positive, negative, rng) -> ShareDecision`` on state features
-of three batches (thesis Algorithm 6): ``anchor`` and ``positive`` from the receiving agent's own
-buffer, ``negative`` from the other task's buffer. It returns the weight applied to every sample of
-the shared batch, and the distances it used (for logging; NaN where a rule uses none).
+of three batches for each of ``k`` (receiver, other task) pairs, arrays of shape (k, B, F) (thesis
+Algorithm 6): ``anchor`` and ``positive`` from the receiving agent's own buffer, ``negative`` from
+the other task's buffer. It returns, per pair, the weight applied to every sample of the shared
+batch, and the distances it used (for logging; NaN where a rule uses none). The trainer calls it
+once per round with all pairs, so a distance can share work across them.
 
 * ``none``: weight 0, the agents train alone (the share update is skipped: a zero-weight update
   would change nothing, see ``otshare.agents.sac``).

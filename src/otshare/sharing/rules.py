@@ -9,7 +9,6 @@ import numpy as np
 import ot
 
 from otshare.ot import max_sliced_wasserstein, random_directions
-from otshare.ot.sliced import sliced_from_sorted, sorted_projections
 
 __all__ = [
     "ShareDecision",
@@ -27,11 +26,11 @@ Features = Literal["obs", "position"]
 
 
 class ShareDecision(NamedTuple):
-    """A rule's output for one (receiver, other task) pair."""
+    """A rule's output for k (receiver, other task) pairs: arrays of shape (k,)."""
 
-    weight: float
-    d_self: float
-    d_share: float
+    weight: np.ndarray
+    d_self: np.ndarray
+    d_share: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,6 +47,8 @@ class SharingConfig:
     """Sinkhorn regularisation, relative to the median pairwise cost of the anchor batch."""
     max_weight: float = 1.0
     """Upper clip of the ot weight."""
+    direction_pool: int = 0
+    """0: fresh sliced directions every update (thesis); N > 0: pick them from N unit vectors drawn once per run (faster)."""
 
     def __post_init__(self) -> None:
         if self.distance not in DISTANCES:
@@ -62,30 +63,85 @@ class SharingConfig:
             raise ValueError(f"sinkhorn_reg must be > 0, got {self.sinkhorn_reg}")
         if not self.max_weight > 0:
             raise ValueError(f"max_weight must be > 0, got {self.max_weight}")
+        if self.direction_pool < 0:
+            raise ValueError(f"direction_pool must be >= 0, got {self.direction_pool}")
 
 
 SharingRule = Callable[[np.ndarray, np.ndarray, np.ndarray, np.random.Generator], ShareDecision]
+"""``rule(anchor, positive, negative, rng)`` on (k, B, F) float32 features of k pairs."""
 BatchDistance = Callable[
-    [np.ndarray, np.ndarray, np.ndarray, np.random.Generator], tuple[float, float]
+    [np.ndarray, np.ndarray, np.ndarray, np.random.Generator], tuple[np.ndarray, np.ndarray]
 ]
-"""``distance(anchor, positive, negative, rng) -> (D_self, D_share)`` on (B, F) float32 features."""
+"""``distance(anchor, positive, negative, rng) -> (D_self, D_share)``, (k, B, F) in, (k,) out."""
+
+
+def _per_pair(pair_distance) -> BatchDistance:
+    """A batch distance from one that takes a single pair of (B, F) arrays."""
+
+    def distance(anchor, positive, negative, rng):
+        pairs = [pair_distance(a, p, n, rng) for a, p, n in zip(anchor, positive, negative)]
+        d = np.asarray(pairs, np.float64).reshape(len(pairs), 2)
+        return d[:, 0], d[:, 1]
+
+    return distance
 
 
 # --------------------------------------------------------------------------- batch distances
+POOL_FLOATS = 1 << 24  # cap of a direction pool: 64 MiB of float32, whatever the feature size
+
+
+def _direction_source(config: SharingConfig) -> Callable[[int, np.random.Generator], np.ndarray]:
+    """``draw(d, rng) -> (d, L)`` unit directions, uniform on the sphere.
+
+    By default (``direction_pool=0``, the thesis's Algorithm 5) every update draws fresh
+    Gaussian directions. With ``direction_pool=N`` the directions of an update are ``L`` distinct
+    columns picked at random from ``N`` unit vectors drawn once (lazily, from the run's
+    generator, at most 64 MiB): still uniform over a uniform sample of the sphere, whose own
+    discrepancy (~1/sqrt(65536) = 0.4% at N = 65536) is far below the ~1/sqrt(50) noise of a
+    50-direction estimate. It is an option because it changes the estimator slightly: drawing
+    50 x 147 normals took ~0.1 ms of a 2-task round's ~0.7 ms rule time, picking ~0.01 ms
+    (benchmarks/NOTES.md).
+    """
+    pool: dict[int, np.ndarray] = {}
+    L = config.n_projections
+
+    def draw(d: int, rng: np.random.Generator) -> np.ndarray:
+        size = min(config.direction_pool, max(POOL_FLOATS // d, L))
+        if config.direction_pool == 0 or size <= L:
+            return random_directions(L, d, rng, dtype=np.float32)
+        if d not in pool:
+            pool[d] = np.ascontiguousarray(random_directions(size, d, rng, dtype=np.float32).T)
+        return pool[d][rng.choice(size, L, replace=False)].T
+
+    return draw
+
+
 def _sliced(config: SharingConfig) -> BatchDistance:
+    """SW_1 by sort and match (thesis Alg. 5) for all k pairs of a round in one projection.
+
+    One set of ``n_projections`` directions is used per call (per round), shared by every pair
+    and by D_self and D_share; each anchor is projected and sorted once. All 3k batches are
+    projected by a single matrix product and sorted along contiguous rows. The value is
+    :func:`otshare.ot.sliced_wasserstein_sorted` of each pair with those directions.
+    """
+    draw = _direction_source(config)
+
     def distance(anchor, positive, negative, rng):
-        theta = random_directions(config.n_projections, anchor.shape[1], rng, dtype=np.float32)
-        pa = sorted_projections(anchor, theta)  # projected and sorted once for both distances
-        return (
-            sliced_from_sorted(pa, sorted_projections(positive, theta)),
-            sliced_from_sorted(pa, sorted_projections(negative, theta)),
-        )
+        k, b, f = anchor.shape
+        theta = draw(f, rng)
+        stacked = np.concatenate([anchor, positive, negative]).reshape(3 * k * b, f)
+        # (L, 3, k, B) with contiguous rows: sorting a strided view was 2.5x slower
+        proj = np.ascontiguousarray((stacked @ theta).T).reshape(-1, 3, k, b)
+        proj.sort(axis=-1)
+        d_self = np.abs(proj[:, 0] - proj[:, 1]).mean(axis=(0, 2), dtype=np.float64)
+        d_share = np.abs(proj[:, 0] - proj[:, 2]).mean(axis=(0, 2), dtype=np.float64)
+        return d_self, d_share
 
     return distance
 
 
 def _max_sliced(config: SharingConfig) -> BatchDistance:
-    def distance(anchor, positive, negative, rng):
+    def pair(anchor, positive, negative, rng):
         seed = int(rng.integers(2**31))
         kw = dict(n_candidates=config.n_projections, n_iter=20, seed=seed)
         return (
@@ -93,13 +149,13 @@ def _max_sliced(config: SharingConfig) -> BatchDistance:
             max_sliced_wasserstein(anchor, negative, **kw),
         )
 
-    return distance
+    return _per_pair(pair)
 
 
 def _sinkhorn(config: SharingConfig) -> BatchDistance:
     from otshare.ot.kernels import sinkhorn_distance_jax
 
-    def distance(anchor, positive, negative, rng):
+    def pair(anchor, positive, negative, rng):
         del rng
         scale = float(np.median(ot.dist(anchor, anchor, metric="euclidean")))
         reg = config.sinkhorn_reg * max(scale, 1e-6)
@@ -108,13 +164,13 @@ def _sinkhorn(config: SharingConfig) -> BatchDistance:
             float(sinkhorn_distance_jax(anchor, negative, reg)),
         )
 
-    return distance
+    return _per_pair(pair)
 
 
 def _exact(config: SharingConfig) -> BatchDistance:
     del config
 
-    def distance(anchor, positive, negative, rng):
+    def pair(anchor, positive, negative, rng):
         del rng
         a = np.full(anchor.shape[0], 1.0 / anchor.shape[0])
 
@@ -125,7 +181,7 @@ def _exact(config: SharingConfig) -> BatchDistance:
 
         return w1(positive), w1(negative)
 
-    return distance
+    return _per_pair(pair)
 
 
 DISTANCES: dict[str, Callable[[SharingConfig], BatchDistance]] = {
@@ -140,25 +196,22 @@ DISTANCES: dict[str, Callable[[SharingConfig], BatchDistance]] = {
 NAN = float("nan")
 
 
-def _none(config: SharingConfig) -> SharingRule:
-    def rule(anchor, positive, negative, rng):
-        return ShareDecision(0.0, NAN, NAN)
+def _constant(weight: float) -> Callable[[SharingConfig], SharingRule]:
+    def make(config: SharingConfig) -> SharingRule:
+        def rule(anchor, positive, negative, rng):
+            k = len(anchor)
+            return ShareDecision(np.full(k, weight), np.full(k, NAN), np.full(k, NAN))
 
-    return rule
+        return rule
 
-
-def _full(config: SharingConfig) -> SharingRule:
-    def rule(anchor, positive, negative, rng):
-        return ShareDecision(1.0, NAN, NAN)
-
-    return rule
+    return make
 
 
-def ot_weight(d_self: float, d_share: float, max_weight: float) -> float:
-    """``clip(d_self / d_share, 0, max_weight)``; ``max_weight`` when ``d_share`` is 0."""
-    if d_share <= 0.0:
-        return float(max_weight)
-    return float(min(max(d_self / d_share, 0.0), max_weight))
+def ot_weight(d_self: np.ndarray, d_share: np.ndarray, max_weight: float) -> np.ndarray:
+    """``clip(d_self / d_share, 0, max_weight)`` elementwise; ``max_weight`` where ``d_share`` is 0."""
+    d_self, d_share = np.asarray(d_self, np.float64), np.asarray(d_share, np.float64)
+    safe = np.where(d_share > 0, d_share, 1.0)
+    return np.where(d_share > 0, np.clip(d_self / safe, 0.0, max_weight), max_weight)
 
 
 def _ot(config: SharingConfig) -> SharingRule:
@@ -172,8 +225,8 @@ def _ot(config: SharingConfig) -> SharingRule:
 
 
 RULES: dict[str, Callable[[SharingConfig], SharingRule]] = {
-    "none": _none,
-    "full": _full,
+    "none": _constant(0.0),
+    "full": _constant(1.0),
     "ot": _ot,
 }
 

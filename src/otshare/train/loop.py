@@ -463,15 +463,15 @@ def _run_rounds(config: TrainConfig, paths: RunPaths, state: RunState, labels: l
                     fa = _features(own, config.ot.features)
                     fp = _features(positives, config.ot.features)
                     fn = _features(negatives, config.ot.features)
+                    dec = rule(np.concatenate([fa] * k), fp, fn, state.rng)  # all k*n pairs
+                    weights[:] = dec.weight.reshape(k, n)
                     for s in range(k):
                         for i in range(n):
-                            dec = rule(fa[i], fp[s * n + i], fn[s * n + i], state.rng)
-                            weights[s, i] = dec.weight
                             acc = state.window.share.setdefault((i, int(partners[s, i])),
                                                                 [0.0, 0.0, 0.0, 0])
-                            acc[0] += dec.weight
-                            acc[1] += dec.d_self
-                            acc[2] += dec.d_share
+                            acc[0] += float(dec.weight[s * n + i])
+                            acc[1] += float(dec.d_self[s * n + i])
+                            acc[2] += float(dec.d_share[s * n + i])
                             acc[3] += 1
                 batch = _to_batch(own)
                 if weights.any():

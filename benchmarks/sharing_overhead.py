@@ -1,0 +1,249 @@
+"""Time of a training round with the ``ot`` sharing rule against the ``full`` rule (issue 5).
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/sharing_overhead.py           # full run, about 2-3 minutes
+    .venv/bin/python benchmarks/sharing_overhead.py --quick   # smoke run, under 1 minute
+
+It prints a table and writes ``benchmarks/results/sharing_overhead.json``.
+
+What is timed: rounds of the *real trainer loop*, ``otshare.train.loop._run``, nothing re-implemented
+and nothing subtracted. For each number of tasks (2 and 6, the thesis's multi-colour tasks of
+``otshare.experiments.presets.multicolor_task_labels``, default ``SACConfig``: batch 256, buffer
+10k, learning_starts 400) two run states are built with ``loop._init_state``, one with
+``sharing="full"`` and one with ``sharing="ot"`` (default ``SharingConfig``: sliced SW_1 on the
+flattened observations, 50 fresh directions per update, host NumPy), identical otherwise (same
+seed). Each is first advanced past ``learning_starts`` plus a few update rounds (this compiles the
+jitted steps). Then segments of ``rounds`` rounds are run alternately for the two rules, in a random
+order each repeat, by calling ``_run`` with ``total_steps`` raised by one segment; the time of a
+segment is the growth of ``RunState.elapsed``, which ``_run`` accumulates over the loop body (act,
+env step, buffer add, sampling, sharing rule, jitted self + share update, metric sums) and which
+leaves out the evaluation and checkpoint that ``_run`` does when a segment ends (with
+``eval_episodes=1``; they are not part of a round). A round is one env step of every agent plus its
+self and share update (``share_with="random"``: one share update per agent per round).
+
+The ``ot`` overhead is the median over repeats of the within-repeat ratio
+``time(ot segment) / time(full segment) - 1`` (paired, so load from other processes on this shared
+machine hits both alike). The host time of the rule itself is also timed alone (``n`` calls of the
+rule on batches of the same shape, as ``_run`` makes them) to explain the difference.
+
+Target: ``ot`` adds at most 10% to a ``full`` sharing round, for 2 and for 6 tasks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sac_update import machine  # noqa: E402
+
+TARGET = 0.10
+
+
+def _config(n_tasks: int, sharing: str, agent_steps: int):
+    from otshare.config import TrainConfig
+    from otshare.experiments.presets import multicolor_task_labels
+
+    labels = multicolor_task_labels(n_tasks)
+    return TrainConfig(tasks=labels, sharing=sharing, seed=0, total_steps=agent_steps * n_tasks,
+                       eval_every=10**9, eval_episodes=1)
+
+
+def rule_host_time(n_tasks: int, repeats: int) -> dict:
+    """Seconds of one round's rule call: all ``n`` pairs of (256, 147) float32 batches at once."""
+    from otshare.sharing import SharingConfig, make_rule
+
+    rng = np.random.default_rng(0)
+    b = 256
+    fa = rng.integers(0, 6, (n_tasks, b, 147)).astype(np.float32)
+    fp = rng.integers(0, 6, (n_tasks, b, 147)).astype(np.float32)
+    fn = rng.integers(0, 6, (n_tasks, b, 147)).astype(np.float32)
+    out = {}
+    for name in ("full", "ot"):
+        rule = make_rule(name, SharingConfig())
+        rule(fa, fp, fn, rng)
+        ts = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            for _ in range(20):
+                rule(fa, fp, fn, rng)
+            ts.append((time.perf_counter() - t) / 20)
+        out[name] = float(np.median(ts))
+    return out
+
+
+def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int = 0) -> dict:
+    from otshare.train import loop
+
+    states = {}
+    tmp = tempfile.TemporaryDirectory()
+    learning_starts = None
+    for rule in ("full", "ot"):
+        cfg = _config(n_tasks, rule, 1)
+        learning_starts = cfg.sac.learning_starts
+        state, labels = loop._init_state(cfg)
+        paths = loop.RunPaths(Path(tmp.name) / rule)
+        paths.root.mkdir(parents=True)
+        step = learning_starts + warm_rounds
+        cfg = _config(n_tasks, rule, step)
+        state = loop._run(cfg, paths, state, labels, False, None)
+        states[rule] = [state, labels, paths, step]
+    rng = np.random.default_rng(seed)
+    names = list(states)
+    samples = {name: [] for name in names}
+    load_before = os.getloadavg()
+    for _ in range(repeats):
+        for i in rng.permutation(len(names)):
+            name = names[i]
+            state, labels, paths, step = states[name]
+            step += rounds
+            cfg = _config(n_tasks, name, step)
+            before = state.elapsed
+            state = loop._run(cfg, paths, state, labels, False, None)
+            samples[name].append((state.elapsed - before) / rounds)
+            states[name] = [state, labels, paths, step]
+    load_after = os.getloadavg()
+    tmp.cleanup()
+    overhead = [o / f - 1.0 for o, f in zip(samples["ot"], samples["full"])]
+    host = rule_host_time(n_tasks, 5)
+    return {
+        "n_tasks": n_tasks,
+        "rounds_per_segment": rounds,
+        "repeats": repeats,
+        "warm_rounds_after_learning_starts": warm_rounds,
+        "full_ms_per_round": 1e3 * float(np.median(samples["full"])),
+        "ot_ms_per_round": 1e3 * float(np.median(samples["ot"])),
+        "full_ms_samples": [1e3 * s for s in samples["full"]],
+        "ot_ms_samples": [1e3 * s for s in samples["ot"]],
+        "ot_overhead": float(np.median(overhead)),
+        "ot_overhead_samples": overhead,
+        "rule_host_ms_per_round": {k: 1e3 * v for k, v in host.items()},
+        "loadavg_before": load_before,
+        "loadavg_after": load_after,
+    }
+
+
+def run(quick: bool) -> dict:
+    rounds, repeats, warm = (20, 3, 5) if quick else (100, 9, 20)
+    cases = [measure(n, rounds, repeats, warm) for n in (2, 6)]
+    targets = [
+        {"name": f"ot round time / full round time - 1, {c['n_tasks']} tasks",
+         "value": c["ot_overhead"], "target": TARGET, "met": c["ot_overhead"] <= TARGET}
+        for c in cases
+    ]
+    return {
+        "benchmark": "sharing_overhead",
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine(),
+        "command": "python benchmarks/sharing_overhead.py" + (" --quick" if quick else ""),
+        "quick": quick,
+        "method": "RunState.elapsed growth over segments of loop._run (loop body only; the "
+                  "evaluation/checkpoint at segment end excluded), full and ot interleaved",
+        "tasks": "multicolor_task_labels(n), default SACConfig and SharingConfig, share_with=random",
+        "cases": cases,
+        "targets": targets,
+    }
+
+
+def print_table(res: dict) -> None:
+    print(f"training round time, ot vs full sharing ({res['date']}; {res['method']})")
+    print(f"| {'tasks':>5s} | {'full ms/round':>13s} | {'ot ms/round':>11s} | {'ot overhead':>11s} | "
+          f"{'rule host ms/round (full, ot)':>29s} | {'loadavg':>11s} |")
+    print(f"|{'-' * 7}|{'-' * 15}|{'-' * 13}|{'-' * 13}|{'-' * 31}|{'-' * 13}|")
+    for c in res["cases"]:
+        h = c["rule_host_ms_per_round"]
+        print(f"| {c['n_tasks']:5d} | {c['full_ms_per_round']:13.2f} | {c['ot_ms_per_round']:11.2f} | "
+              f"{100 * c['ot_overhead']:10.1f}% | {h['full']:13.3f}, {h['ot']:13.3f} | "
+              f"{c['loadavg_before'][0]:4.2f}->{c['loadavg_after'][0]:4.2f} |")
+    print("targets:")
+    for t in res["targets"]:
+        print(f"  {'MET ' if t['met'] else 'MISS'} {t['name']}: {100 * t['value']:.1f}% "
+              f"(target <= {100 * t['target']:.0f}%)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smoke run (< 1 min)")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/sharing_overhead.json"))
+    parser.add_argument("--exp-rule", action="store_true",
+                        help="EXPERIMENT: time the rule loop against a batched prototype and exit")
+    args = parser.parse_args()
+    if args.exp_rule:
+        res = {"experiment": "exp_compare_rule", "date": _dt.datetime.now(_dt.timezone.utc)
+               .isoformat(timespec="seconds"), "machine": machine(), "loadavg": os.getloadavg(),
+               "ms_per_round": {str(n): exp_compare_rule(n) for n in (2, 6)}}
+        print(json.dumps(res["ms_per_round"], indent=1))
+        out = args.out.with_name("sharing_rule_experiment.json")
+        out.write_text(json.dumps(res, indent=2) + "\n")
+        print(f"wrote {out}")
+        return
+    res = run(args.quick)
+    print_table(res)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(res, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+
+# --------------------------------------------------------------------------- EXPERIMENT (not otshare)
+def exp_batched_sliced_weights(fa, fp, fn, rng, n_projections=50, max_weight=1.0):
+    """EXPERIMENT: the ot rule's sliced SW_1 weights of all n pairs of a round in one batched call.
+
+    Same distance as ``otshare.sharing`` (fresh unit directions per pair, shared by D_self and
+    D_share; SW_1 of equal-size uniform sets = mean |sorted difference|), but the anchor is
+    projected once (3 projections and sorts per pair instead of 4) and all pairs go through one
+    batched matmul and one sort instead of ``2 n`` Python-level kernel calls. Directions come from
+    one ``standard_normal`` draw for the round, so the random stream differs from the loop's.
+    """
+    n, _, d = fa.shape
+    theta = rng.standard_normal((n, d, n_projections), dtype=np.float32)
+    theta /= np.linalg.norm(theta, axis=1, keepdims=True)
+    pa = np.sort(fa @ theta, axis=1)
+    pp = np.sort(fp @ theta, axis=1)
+    pn = np.sort(fn @ theta, axis=1)
+    d_self = np.abs(pa - pp).mean(axis=(1, 2), dtype=np.float64)
+    d_share = np.abs(pa - pn).mean(axis=(1, 2), dtype=np.float64)
+    w = np.where(d_share > 0, np.clip(d_self / np.where(d_share > 0, d_share, 1), 0, max_weight),
+                 max_weight)
+    return w, d_self, d_share
+
+
+def exp_compare_rule(n_tasks: int, repeats: int = 7) -> dict:
+    """EXPERIMENT: ms per round of the rule loop as ``_run`` calls it vs the batched prototype."""
+    from otshare.sharing import SharingConfig, make_rule
+
+    rng = np.random.default_rng(0)
+    b = 256
+    fa, fp, fn = (rng.integers(0, 6, (n_tasks, b, 147)).astype(np.float32) for _ in range(3))
+    rule = make_rule("ot", SharingConfig())
+
+    def loop_rule():
+        for i in range(n_tasks):
+            rule(fa[i], fp[i], fn[i], rng)
+
+    def batched():
+        exp_batched_sliced_weights(fa, fp, fn, rng)
+
+    out = {"loop": [], "batched": []}
+    for f in (loop_rule, batched):
+        f()
+    for _ in range(repeats):
+        for name, f in (("loop", loop_rule), ("batched", batched)):
+            t = time.perf_counter()
+            for _ in range(20):
+                f()
+            out[name].append(1e3 * (time.perf_counter() - t) / 20)
+    return {k: float(np.median(v)) for k, v in out.items()}
+
+
+if __name__ == "__main__":
+    main()
