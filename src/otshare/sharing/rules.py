@@ -68,7 +68,11 @@ class SharingConfig:
 
 
 SharingRule = Callable[[np.ndarray, np.ndarray, np.ndarray, np.random.Generator], ShareDecision]
-"""``rule(anchor, positive, negative, rng)`` on (k, B, F) float32 features of k pairs."""
+"""``rule(anchor, positive, negative, rng)`` on (k, B, F) float32 features of k pairs.
+
+A rule has an attribute ``measures``: False when it never looks at the features (then a caller
+need not sample the positive batch nor build features, and may pass arrays of shape (k, 0, 0)).
+"""
 BatchDistance = Callable[
     [np.ndarray, np.ndarray, np.ndarray, np.random.Generator], tuple[np.ndarray, np.ndarray]
 ]
@@ -202,6 +206,7 @@ def _constant(weight: float) -> Callable[[SharingConfig], SharingRule]:
             k = len(anchor)
             return ShareDecision(np.full(k, weight), np.full(k, NAN), np.full(k, NAN))
 
+        rule.measures = False  # reads only len(anchor): callers may pass zero-width features
         return rule
 
     return make
@@ -221,6 +226,7 @@ def _ot(config: SharingConfig) -> SharingRule:
         d_self, d_share = distance(anchor, positive, negative, rng)
         return ShareDecision(ot_weight(d_self, d_share, config.max_weight), d_self, d_share)
 
+    rule.measures = True
     return rule
 
 

@@ -293,6 +293,8 @@ def _window_rows(state: RunState, config: TrainConfig, labels: list[str], eval_r
         row["d_share"] = sum(p[2] for p in pairs) / cnt if cnt else float("nan")
         rets = w.episode_returns[i]
         row["train_return"] = float(np.mean(rets)) if rets else float("nan")
+        succ = w.episode_successes[i]
+        row["train_success"] = float(np.mean(succ)) if succ else float("nan")
         row["train_episodes"] = len(rets)
         for name, sums in sorted(w.metric_sums.items()):
             row[name] = float(sums[i] / w.updates[i]) if w.updates[i] else float("nan")
@@ -453,17 +455,22 @@ def _run_rounds(config: TrainConfig, paths: RunPaths, state: RunState, labels: l
                 tasks = np.arange(n)
                 partners = _other_tasks(n, config.share_with, state.rng)
                 k = partners.shape[0]
-                drawn = sample(state.buffers, np.concatenate([tasks] * (1 + k) + list(partners)),
+                n_pos = k if rule.measures else 0  # positive batches only for measuring rules
+                drawn = sample(state.buffers,
+                               np.concatenate([tasks] * (1 + n_pos) + list(partners)),
                                cfg.batch_size, state.rng)
                 own = Transitions(*(f[:n] for f in drawn))
-                positives = Transitions(*(f[n:n + k * n] for f in drawn))
-                negatives = Transitions(*(f[n + k * n:] for f in drawn))
+                positives = Transitions(*(f[n:n + n_pos * n] for f in drawn))
+                negatives = Transitions(*(f[n + n_pos * n:] for f in drawn))
                 weights = np.zeros((k, n), np.float32)
                 if k:
-                    fa = _features(own, config.ot.features)
-                    fp = _features(positives, config.ot.features)
-                    fn = _features(negatives, config.ot.features)
-                    dec = rule(np.concatenate([fa] * k), fp, fn, state.rng)  # all k*n pairs
+                    if rule.measures:
+                        fa = np.concatenate([_features(own, config.ot.features)] * k)
+                        fp = _features(positives, config.ot.features)
+                        fn = _features(negatives, config.ot.features)
+                    else:
+                        fa = fp = fn = np.zeros((k * n, 0, 0), np.float32)
+                    dec = rule(fa, fp, fn, state.rng)  # all k*n pairs at once
                     weights[:] = dec.weight.reshape(k, n)
                     for s in range(k):
                         for i in range(n):
