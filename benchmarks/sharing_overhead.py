@@ -36,6 +36,11 @@ import argparse
 import datetime as _dt
 import json
 import os
+
+# As `otshare train` runs (otshare.cli.SINGLE_THREAD_XLA), unless XLA_FLAGS is set already.
+os.environ.setdefault(
+    "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+)
 import sys
 import tempfile
 import time

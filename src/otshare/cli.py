@@ -220,8 +220,17 @@ def _train_default(argv: list[str]) -> TrainConfig:
 RUNNERS = {Toy: run_toy, ShowTask: run_show_task, Reproduce: run_reproduce, Report: run_report}
 
 
+# XLA's CPU thread pool does not speed up these small networks, and its idle threads spin
+# against the host's NumPy work (the sharing distances) on the same cores: with one XLA thread a
+# 2-task ot round took 7.2 ms instead of 10.2 ms (benchmarks/NOTES.md). A user's XLA_FLAGS wins.
+SINGLE_THREAD_XLA = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``otshare`` console script."""
+    import os
+
+    os.environ.setdefault("XLA_FLAGS", SINGLE_THREAD_XLA)  # read when the XLA backend starts
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         default = _train_default(argv)
