@@ -1,6 +1,5 @@
 """The thesis toy example: Figure 4.1 exactly, and Table 4.1."""
 
-import numpy as np
 import pytest
 
 from otshare.ot.toy import THESIS_TABLE_4_1, agent_distribution, toy_table
