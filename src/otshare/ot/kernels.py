@@ -5,10 +5,12 @@ Where each kernel should run is a measured choice (``benchmarks/ot_kernels.py``)
 * **Sliced distance.** XLA's CPU sort is slow at training sizes (sorting 50 rows of 256 floats
   inside ``jax.jit`` took ~1.8 ms on the 2-core development machine, NumPy ~0.03 ms), so on CPU the
   training path computes the sliced distance on host with
-  :func:`otshare.ot.sliced_wasserstein_sorted`, where the replay batches already are (they are
-  sampled from host NumPy buffers), and passes the resulting weight into the jitted update. On a
-  GPU, where sort is fast and the batch may already live on device, :func:`sliced_wasserstein_jax`
-  runs inside the jitted step. :func:`sliced_backend` picks between them.
+  the sort-and-match kernel of :mod:`otshare.sharing` (the same as
+  :func:`otshare.ot.sliced_wasserstein_sorted`), where the replay batches already are (they are
+  sampled from host NumPy buffers), and passes the resulting weight into the jitted update. For a
+  GPU, where sort is fast, :func:`sliced_wasserstein_jax` is the version to run inside the jitted
+  step; :func:`sliced_backend` says which suits the default device. The trainer does not switch
+  on it yet (it always uses the host kernel): no GPU was available to measure the alternative.
 * **Sinkhorn.** :func:`sinkhorn_log_jax` is a log-domain Sinkhorn loop (``lax.while_loop``) that XLA
   fuses well on CPU and GPU; the user-facing :func:`otshare.ot.sinkhorn` runs the same kernel in
   float64.
