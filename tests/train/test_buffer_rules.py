@@ -7,7 +7,7 @@ import pytest
 import otshare.envs  # noqa: F401
 from otshare.sharing import RULES, SharingConfig, make_rule
 from otshare.sharing.rules import ot_weight
-from otshare.train.buffer import Transitions, add, init_buffers, sample
+from otshare.train.buffer import Transitions, add, init_buffers, sample, sample_field
 
 
 def _step(n, value):
@@ -25,6 +25,23 @@ def test_buffer_is_a_ring_per_task():
     batch = sample(buf, np.array([1, 0, 1]), 8, np.random.default_rng(0))
     assert batch.obs.shape == (3, 8, 2, 2, 3) and batch.action.shape == (3, 8)
     assert set(batch.action.ravel().tolist()) <= {2, 3, 4}
+
+
+def test_sample_field_gathers_the_same_rows_as_sample():
+    buf = init_buffers(2, 16, (2, 2, 3), np.uint8)
+    for v in range(16):
+        buf = add(buf, _step(2, v))
+    buf.data.obs[1] += 100  # tell the tasks apart
+    tasks = np.array([1, 0, 1])
+    full = sample(buf, tasks, 8, np.random.default_rng(4))
+    obs = sample_field(buf, "obs", tasks, 8, np.random.default_rng(4))
+    pos = sample_field(buf, "position", tasks, 8, np.random.default_rng(4))
+    np.testing.assert_array_equal(obs, full.obs)
+    np.testing.assert_array_equal(pos, full.position)
+    assert obs[0].min() >= 100 and obs[1].max() < 100
+    with pytest.raises(ValueError, match="empty"):
+        sample_field(init_buffers(1, 4, (1,), np.float32), "obs", np.array([0]), 2,
+                     np.random.default_rng(0))
 
 
 def test_sampling_empty_buffers_is_an_error():
@@ -100,9 +117,10 @@ def test_direction_pool_option_gives_unit_directions_and_a_close_estimate():
 
     rng = np.random.default_rng(0)
     draw = _direction_source(SharingConfig(n_projections=50, direction_pool=4096))
-    theta = draw(10, rng)
+    theta, norms = draw(10, rng)
     assert theta.shape == (10, 50)
     np.testing.assert_allclose(np.linalg.norm(theta, axis=0), 1.0, rtol=1e-5)
+    np.testing.assert_array_equal(norms, 1.0)
     assert len({tuple(c) for c in theta.T}) == 50  # distinct directions within an update
     # The pooled estimator averages to the fresh one (same data, many updates).
     data = np.random.default_rng(1).normal(size=(3, 1, 128, 10)).astype(np.float32)

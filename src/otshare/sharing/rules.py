@@ -94,28 +94,36 @@ def _per_pair(pair_distance) -> BatchDistance:
 POOL_FLOATS = 1 << 24  # cap of a direction pool: 64 MiB of float32, whatever the feature size
 
 
-def _direction_source(config: SharingConfig) -> Callable[[int, np.random.Generator], np.ndarray]:
-    """``draw(d, rng) -> (d, L)`` unit directions, uniform on the sphere.
+def _direction_source(
+    config: SharingConfig,
+) -> Callable[[int, np.random.Generator], tuple[np.ndarray, np.ndarray]]:
+    """``draw(d, rng) -> (g, norms)``: ``L`` directions as columns of ``g`` (d, L), not yet
+    normalised, and their lengths (L,); ``g / norms`` is uniform on the unit sphere.
 
     By default (``direction_pool=0``, the thesis's Algorithm 5) every update draws fresh
-    Gaussian directions. With ``direction_pool=N`` the directions of an update are ``L`` distinct
-    columns picked at random from ``N`` unit vectors drawn once (lazily, from the run's
-    generator, at most 64 MiB): still uniform over a uniform sample of the sphere, whose own
-    discrepancy (~1/sqrt(65536) = 0.4% at N = 65536) is far below the ~1/sqrt(50) noise of a
-    50-direction estimate. It is an option because it changes the estimator slightly: drawing
-    50 x 147 normals took ~0.1 ms of a 2-task round's ~0.7 ms rule time, picking ~0.01 ms
+    Gaussian columns, and the caller divides by their norms *after* it has reduced each
+    direction's projected problem to one number: SW_1 along ``g_l`` is ``|g_l|`` times SW_1
+    along ``g_l / |g_l|``, so L divisions replace a pass over the (d, L) matrix.
+    With ``direction_pool=N`` the directions of an update are ``L`` distinct columns picked at
+    random from ``N`` unit vectors drawn once (lazily, from the run's generator, at most 64 MiB),
+    with norms 1: still uniform over a uniform sample of the sphere, whose own discrepancy
+    (~1/sqrt(65536) = 0.4% at N = 65536) is far below the ~1/sqrt(50) noise of a 50-direction
+    estimate. It is an option because it changes the estimator slightly: drawing 50 x 147
+    normals took ~0.07 ms of a 2-task round's ~0.6 ms rule time, picking ~0.01 ms
     (benchmarks/NOTES.md).
     """
     pool: dict[int, np.ndarray] = {}
     L = config.n_projections
+    ones = np.ones(L, np.float32)
 
-    def draw(d: int, rng: np.random.Generator) -> np.ndarray:
+    def draw(d: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         size = min(config.direction_pool, max(POOL_FLOATS // d, L))
         if config.direction_pool == 0 or size <= L:
-            return random_directions(L, d, rng, dtype=np.float32)
+            g = rng.standard_normal((d, L), dtype=np.float32)  # = random_directions' draw
+            return g, np.linalg.norm(g, axis=0)
         if d not in pool:
             pool[d] = np.ascontiguousarray(random_directions(size, d, rng, dtype=np.float32).T)
-        return pool[d][rng.choice(size, L, replace=False)].T
+        return pool[d][rng.choice(size, L, replace=False)].T, ones
 
     return draw
 
@@ -124,22 +132,28 @@ def _sliced(config: SharingConfig) -> BatchDistance:
     """SW_1 by sort and match (thesis Alg. 5) for all k pairs of a round in one projection.
 
     One set of ``n_projections`` directions is used per call (per round), shared by every pair
-    and by D_self and D_share; each anchor is projected and sorted once. All 3k batches are
-    projected by a single matrix product and sorted along contiguous rows. The value is
-    :func:`otshare.ot.sliced_wasserstein_sorted` of each pair with those directions.
+    and by D_self and D_share; each anchor is projected and sorted once. The 3k batches are
+    projected straight into one (3kB, L) array (no concatenated copy of the inputs), sorted
+    along contiguous rows, and each direction's mean |difference| is divided by its length
+    (see :func:`_direction_source`). The value is :func:`otshare.ot.sliced_wasserstein_sorted`
+    of each pair with the normalised directions, up to float32 rounding.
     """
     draw = _direction_source(config)
 
     def distance(anchor, positive, negative, rng):
         k, b, f = anchor.shape
-        theta = draw(f, rng)
-        stacked = np.concatenate([anchor, positive, negative]).reshape(3 * k * b, f)
+        g, norms = draw(f, rng)
+        proj = np.empty((3, k * b, g.shape[1]), np.float32)
+        for i, x in enumerate((anchor, positive, negative)):
+            np.matmul(x.reshape(k * b, f), g, out=proj[i])
         # (L, 3, k, B) with contiguous rows: sorting a strided view was 2.5x slower
-        proj = np.ascontiguousarray((stacked @ theta).T).reshape(-1, 3, k, b)
-        proj.sort(axis=-1)
-        d_self = np.abs(proj[:, 0] - proj[:, 1]).mean(axis=(0, 2), dtype=np.float64)
-        d_share = np.abs(proj[:, 0] - proj[:, 2]).mean(axis=(0, 2), dtype=np.float64)
-        return d_self, d_share
+        s = np.ascontiguousarray(proj.reshape(3 * k * b, -1).T).reshape(-1, 3, k, b)
+        s.sort(axis=-1)
+        diff = s[:, 1:] - s[:, :1]  # (L, 2, k, B): positive and negative minus anchor
+        np.abs(diff, out=diff)
+        per_direction = diff.sum(axis=-1).astype(np.float64)  # (L, 2, k); pairwise float32 sum
+        d = (per_direction / norms[:, None, None]).mean(axis=0) / b  # (2, k)
+        return d[0], d[1]
 
     return distance
 

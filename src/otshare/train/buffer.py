@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Transitions", "ReplayBuffers", "init_buffers", "add", "sample"]
+__all__ = ["Transitions", "ReplayBuffers", "init_buffers", "add", "sample", "sample_field"]
 
 
 class Transitions(NamedTuple):
@@ -69,6 +69,14 @@ def add(buffers: ReplayBuffers, step: Transitions) -> ReplayBuffers:
     )
 
 
+def _indices(
+    buffers: ReplayBuffers, n_batches: int, batch_size: int, rng: np.random.Generator
+) -> np.ndarray:
+    if buffers.size == 0:
+        raise ValueError("cannot sample from empty buffers: add transitions first")
+    return rng.integers(0, buffers.size, size=(n_batches, batch_size))
+
+
 def sample(
     buffers: ReplayBuffers, tasks: np.ndarray, batch_size: int, rng: np.random.Generator
 ) -> Transitions:
@@ -76,9 +84,21 @@ def sample(
 
     Indices are drawn uniformly with replacement from the filled part, independently per entry.
     """
-    if buffers.size == 0:
-        raise ValueError("cannot sample from empty buffers: add transitions first")
     tasks = np.asarray(tasks)
-    idx = rng.integers(0, buffers.size, size=(tasks.shape[0], batch_size))
+    idx = _indices(buffers, tasks.shape[0], batch_size, rng)
     rows = tasks[:, None]
     return Transitions(*(field[rows, idx] for field in buffers.data))
+
+
+def sample_field(
+    buffers: ReplayBuffers, name: str, tasks: np.ndarray, batch_size: int,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Like :func:`sample`, but gathers only the field ``name`` (e.g. ``"obs"``).
+
+    For batches that are only measured (the sharing rule's second own batch): gathering the
+    other five fields would be wasted work on every round.
+    """
+    tasks = np.asarray(tasks)
+    idx = _indices(buffers, tasks.shape[0], batch_size, rng)
+    return getattr(buffers.data, name)[tasks[:, None], idx]

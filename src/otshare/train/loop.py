@@ -45,7 +45,14 @@ from otshare.agents import sac
 from otshare.agents.networks import spec_from_spaces
 from otshare.config import TrainConfig, config_from_dict, save_config
 from otshare.sharing import make_rule
-from otshare.train.buffer import ReplayBuffers, Transitions, add, init_buffers, sample
+from otshare.train.buffer import (
+    ReplayBuffers,
+    Transitions,
+    add,
+    init_buffers,
+    sample,
+    sample_field,
+)
 from otshare.train.tasks import agent_position, check_spaces, make_task_env
 
 __all__ = ["RunPaths", "train", "resume", "evaluate"]
@@ -386,15 +393,20 @@ def _other_tasks(n: int, mode: str, rng: np.random.Generator) -> np.ndarray:
     return ((np.arange(n) + offset) % n)[None]
 
 
-def _features(t: Transitions, kind: str) -> np.ndarray:
-    """(tasks, B, F) float32 features the sharing distance is taken on."""
+def _feature_field(kind: str) -> str:
+    """The stored field the sharing distance is taken on (``features`` of ``SharingConfig``)."""
+    return "position" if kind == "position" else "obs"
+
+
+def _features(values: np.ndarray, kind: str) -> np.ndarray:
+    """(tasks, B, F) float32 features from a sampled ``_feature_field(kind)`` array."""
     if kind == "position":
-        if np.isnan(t.position).any():
+        if np.isnan(values).any():
             raise ValueError(
                 "features=position needs tasks that report info['agent_pos']; use features=obs"
             )
-        return t.position
-    return t.obs.reshape(t.obs.shape[0], t.obs.shape[1], -1).astype(np.float32)
+        return values
+    return values.reshape(values.shape[0], values.shape[1], -1).astype(np.float32)
 
 
 def _run(config: TrainConfig, paths: RunPaths, state: RunState, labels: list[str],
@@ -455,19 +467,21 @@ def _run_rounds(config: TrainConfig, paths: RunPaths, state: RunState, labels: l
                 tasks = np.arange(n)
                 partners = _other_tasks(n, config.share_with, state.rng)
                 k = partners.shape[0]
-                n_pos = k if rule.measures else 0  # positive batches only for measuring rules
-                drawn = sample(state.buffers,
-                               np.concatenate([tasks] * (1 + n_pos) + list(partners)),
+                drawn = sample(state.buffers, np.concatenate([tasks] + list(partners)),
                                cfg.batch_size, state.rng)
                 own = Transitions(*(f[:n] for f in drawn))
-                positives = Transitions(*(f[n:n + n_pos * n] for f in drawn))
-                negatives = Transitions(*(f[n + n_pos * n:] for f in drawn))
+                negatives = Transitions(*(f[n:] for f in drawn))
                 weights = np.zeros((k, n), np.float32)
                 if k:
                     if rule.measures:
-                        fa = np.concatenate([_features(own, config.ot.features)] * k)
-                        fp = _features(positives, config.ot.features)
-                        fn = _features(negatives, config.ot.features)
+                        kind = config.ot.features
+                        field = _feature_field(kind)
+                        # the second own batch of D_self: only the measured field is gathered
+                        fp = _features(sample_field(state.buffers, field,
+                                                    np.concatenate([tasks] * k),
+                                                    cfg.batch_size, state.rng), kind)
+                        fa = np.concatenate([_features(getattr(own, field), kind)] * k)
+                        fn = _features(getattr(negatives, field), kind)
                     else:
                         fa = fp = fn = np.zeros((k * n, 0, 0), np.float32)
                     dec = rule(fa, fp, fn, state.rng)  # all k*n pairs at once
