@@ -91,3 +91,26 @@ def test_ray_backend(tmp_path):
         assert run_all([good], backend="ray", progress=False)[0].status == "skipped"
     finally:
         ray.shutdown()
+
+
+def test_local_workers_are_pinned_one_cpu_each():
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    from otshare.experiments import runner
+
+    assert runner._worker_cpus(1) is None  # a single worker keeps every core
+    assert runner._worker_cpus(10_000) is None  # more workers than CPUs: no pinning
+    cpus = runner._worker_cpus(2)
+    if cpus is None:
+        pytest.skip("needs 2 CPUs")
+    assert len(set(cpus)) == 2 and set(cpus) <= os.sched_getaffinity(0)
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    for c in cpus:
+        queue.put(c)
+    with ProcessPoolExecutor(2, mp_context=ctx, initializer=runner._init_worker,
+                             initargs=({}, queue)) as pool:
+        seen = [pool.submit(os.sched_getaffinity, 0).result() for _ in range(4)]
+    assert all(len(s) == 1 and s <= set(cpus) for s in seen)

@@ -207,8 +207,29 @@ def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
                 "resumed": resumed}
 
 
-def _init_worker(env: dict[str, str]) -> None:
+def _init_worker(env: dict[str, str], cpus=None) -> None:
     os.environ.update(env)
+    if cpus is not None:  # before JAX starts: XLA sizes its CPU thread pool from the affinity
+        import queue
+
+        try:
+            os.sched_setaffinity(0, {cpus.get(timeout=10)})
+        except (queue.Empty, OSError):  # more workers than CPUs handed out, or not allowed
+            pass
+
+
+def _worker_cpus(n: int) -> list[int] | None:
+    """One CPU per worker when ``n`` workers fit on this process's CPUs, else None (no pinning).
+
+    XLA's CPU client starts one pool thread per CPU it may use, whatever ``XLA_FLAGS`` says, and
+    those threads run parts of every jitted call; two workers on two cores were then four busy
+    threads. Pinned, each worker's XLA pool has one thread on its own core: two concurrent
+    2-task ``otshare train`` runs took 21.0-21.4 s instead of 22.9 s (benchmarks/NOTES.md).
+    """
+    if n < 2 or not hasattr(os, "sched_setaffinity"):
+        return None
+    mine = sorted(os.sched_getaffinity(0))
+    return mine[:n] if n <= len(mine) else None
 
 
 # --------------------------------------------------------------------------- the driver side
@@ -295,7 +316,9 @@ def run_all(
         run directories must be on a file system every node sees.
     workers : int, optional
         Local backend: number of worker processes (default ``os.cpu_count()``, at most the
-        number of runs to execute). Ignored by Ray (which schedules by its CPUs).
+        number of runs to execute). Ignored by Ray (which schedules by its CPUs). When there
+        are several and they fit on this process's CPUs, each is pinned to its own CPU
+        (:func:`_worker_cpus`).
     address : str, optional
         Ray cluster address (e.g. ``ray://head:10001`` or ``auto``); local backend: must be None.
     progress : bool
@@ -346,9 +369,15 @@ def _run_local(specs: list[RunSpec], index: list[int], workers: int | None, addr
     ctx = multiprocessing.get_context("spawn")
     # The environment is set around the pool's start so that the workers begin with it
     # (OpenBLAS and XLA read it when they load); the initializer sets it again in the worker.
+    cpus = _worker_cpus(n)
+    queue = None
+    if cpus is not None:
+        queue = ctx.Queue()
+        for c in cpus:
+            queue.put(c)
     with _environ(env):
         pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(env,))
+                                   initargs=(env, queue))
         futures = {pool.submit(run_one, *p, env): k for k, p in enumerate(payloads)}
     try:
         for fut in as_completed(futures):
