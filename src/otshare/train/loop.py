@@ -480,7 +480,8 @@ def _run_rounds(config: TrainConfig, paths: RunPaths, state: RunState, labels: l
                         fp = _features(sample_field(state.buffers, field,
                                                     np.concatenate([tasks] * k),
                                                     cfg.batch_size, state.rng), kind)
-                        fa = np.concatenate([_features(getattr(own, field), kind)] * k)
+                        fa = _features(getattr(own, field), kind)
+                        fa = np.concatenate([fa] * k) if k > 1 else fa
                         fn = _features(getattr(negatives, field), kind)
                     else:
                         fa = fp = fn = np.zeros((k * n, 0, 0), np.float32)
