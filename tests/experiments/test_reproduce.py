@@ -45,3 +45,21 @@ def test_reproduce_toy_only_builds_a_report(tmp_path):
     assert "## Left and right rooms" in text and "not run" in text
     with pytest.raises(ValueError, match="holds a full reproduction"):
         R.reproduce(tmp_path, quick=True, only="toy")
+
+
+def test_an_interrupted_invocation_keeps_the_first_start_and_is_counted(tmp_path):
+    import json
+
+    # what a sweep killed mid-way leaves: its record with "finished": None
+    (tmp_path / R.SWEEP_FILE).write_text(json.dumps(
+        {"quick": False, "experiments": ["toy"], "started": "2026-01-01T00:00:00+0000",
+         "finished": None, "command": ["otshare", "reproduce"]}))
+    path = R.reproduce(tmp_path, only="toy", progress=False)
+    sweep = json.loads((tmp_path / R.SWEEP_FILE).read_text())
+    assert sweep["first_started"] == "2026-01-01T00:00:00+0000"
+    assert sweep["interrupted_invocations"] == 1 and sweep["invocations"] == 1
+    assert "1 interrupted one(s)" in path.read_text()
+    R.reproduce(tmp_path, only="toy", progress=False)  # a clean second run adds no interruption
+    sweep = json.loads((tmp_path / R.SWEEP_FILE).read_text())
+    assert sweep["interrupted_invocations"] == 1 and sweep["invocations"] == 2
+    assert sweep["first_started"] == "2026-01-01T00:00:00+0000"

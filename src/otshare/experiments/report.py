@@ -746,7 +746,10 @@ def build_report(sweep_dir: Path) -> Path:
                 f"- backend: {sweep.get('backend')}, workers: {sweep.get('workers')}",
                 f"- wall time: {'-' if wall is None else f'{wall / 60:.1f} min'} (last "
                 f"invocation), {sweep.get('total_wall_time_s', wall or 0) / 60:.1f} min over "
-                f"{sweep.get('invocations', 1)} invocation(s); finished runs are skipped", "")
+                f"{sweep.get('invocations', 1)} invocation(s)"
+                + (f" and {sweep['interrupted_invocations']} interrupted one(s), whose time is "
+                   "not counted" if sweep.get("interrupted_invocations") else "")
+                + "; finished runs are skipped", "")
         failed = [o for o in sweep.get("outcomes", []) if o.get("status") == "failed"]
         if failed:
             doc.add("**Failed runs** (not in the statistics):", "")

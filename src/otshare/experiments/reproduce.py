@@ -257,6 +257,10 @@ def reproduce(
         "workers": workers or os.cpu_count(),
         "machine": _machine(),
         "command": sys.argv,
+        # kept from the very first invocation, also when that one was killed before it finished
+        "first_started": previous.get("first_started") or previous.get("started") or started,
+        "interrupted_invocations": previous.get("interrupted_invocations", 0)
+        + (1 if previous and previous.get("finished") is None else 0),
     }
     sweep_path.write_text(json.dumps({**previous, **record, "finished": None}, indent=2) + "\n")
     if "toy" in names:
@@ -266,7 +270,6 @@ def reproduce(
                        progress=progress) if specs else []
     record["wall_time_s"] = time.perf_counter() - t0
     record["total_wall_time_s"] = previous.get("total_wall_time_s", 0.0) + record["wall_time_s"]
-    record["first_started"] = previous.get("first_started", started)
     record["invocations"] = previous.get("invocations", 0) + 1
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     old = {o["name"]: o for o in previous.get("outcomes", [])}
