@@ -75,7 +75,7 @@ def run_toy(args: Toy) -> None:
 class Train:
     """Train one agent per task side by side, sharing replay experience (thesis Algorithm 6).
 
-    Without --out the run goes to runs/<date>-<time>-<sharing>-s<seed>. Flags given with --preset
+    Without --out the run goes to runs/<date>-<time>-<algo>-<sharing>-s<seed>. Flags given with --preset
     override the preset's values; --resume RUN_DIR continues a killed run with its saved config.
     """
 
@@ -222,7 +222,7 @@ RUNNERS = {Toy: run_toy, ShowTask: run_show_task, Reproduce: run_reproduce, Repo
 
 # XLA's CPU thread pool does not speed up these small networks, and its idle threads spin
 # against the host's NumPy work (the sharing distances) on the same cores: with one XLA thread a
-# 2-task ot round took 7.2 ms instead of 10.2 ms (benchmarks/NOTES.md). A user's XLA_FLAGS wins.
+# 2-task ot round took 7.7 ms instead of 10.2 ms (benchmarks/NOTES.md). A user's XLA_FLAGS wins.
 SINGLE_THREAD_XLA = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
