@@ -142,6 +142,17 @@ def machine() -> dict:
     }
 
 
+def result_header(name: str, command: str, quick: bool) -> dict:
+    """The fields every benchmark JSON starts with: name, UTC date, machine, command, quick."""
+    return {
+        "benchmark": name,
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine(),
+        "command": command + (" --quick" if quick else ""),
+        "quick": quick,
+    }
+
+
 def calibrate(fn, min_time: float) -> int:
     """Calls per repeat so that one repeat takes at least ``min_time`` seconds."""
     n = 1
@@ -577,11 +588,7 @@ def run(quick: bool) -> dict:
                     "met": floor["ours_over_floor_update_shapes"] <= FLOOR_TARGET})
     targets += vmapped_targets(main_cmp, floor)
     return {
-        "benchmark": "sac_update",
-        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(),
-        "command": "python benchmarks/sac_update.py" + (" --quick" if quick else ""),
-        "quick": quick,
+        **result_header("sac_update", "python benchmarks/sac_update.py", quick),
         "batch_size": B,
         "obs_shape": OBS_SHAPE,
         "n_actions": N_ACTIONS,

@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sac_update import machine  # noqa: E402
+from sac_update import machine, result_header  # noqa: E402
 
 TARGET = 0.10
 
@@ -146,11 +146,7 @@ def run(quick: bool) -> dict:
         for c in cases
     ]
     return {
-        "benchmark": "sharing_overhead",
-        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(),
-        "command": "python benchmarks/sharing_overhead.py" + (" --quick" if quick else ""),
-        "quick": quick,
+        **result_header("sharing_overhead", "python benchmarks/sharing_overhead.py", quick),
         "method": "RunState.elapsed growth over segments of loop._run (loop body only; the "
                   "evaluation/checkpoint at segment end excluded), full and ot interleaved",
         "tasks": "multicolor_task_labels(n), default SACConfig and SharingConfig, share_with=random",

@@ -45,7 +45,6 @@ from __future__ import annotations
 import argparse
 import cProfile
 import csv
-import datetime as _dt
 import io
 import json
 import os
@@ -62,10 +61,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sac_update import machine  # noqa: E402
+from sac_update import result_header  # noqa: E402
 
 FLAT_TARGET = 0.20
 MEMORY_TARGET_MIB = 1.5 * 1024
@@ -153,11 +151,7 @@ def run(quick: bool, env_extra: dict | None = None) -> dict:
          "target": MEMORY_TARGET_MIB, "met": six["peak_rss_mib"] < MEMORY_TARGET_MIB},
     ]
     return {
-        "benchmark": "train_throughput",
-        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(),
-        "command": "python benchmarks/train_throughput.py" + (" --quick" if quick else ""),
-        "quick": quick,
+        **result_header("train_throughput", "python benchmarks/train_throughput.py", quick),
         "env_extra": env_extra or {},
         "setup": "one child process per run; sharing=ot (sliced), share_with=random, default "
                  "SACConfig; eval_every=E, 3E agent steps, eval_episodes=3; 12 tasks = "
@@ -198,8 +192,11 @@ class Sections:
         self.calls: dict[str, int] = {}
 
     def wrap(self, name, fn, block=False):
+        import functools
+
         import jax
 
+        @functools.wraps(fn)  # keeps attributes callers read, e.g. a sharing rule's `measures`
         def wrapped(*args, **kwargs):
             t = time.perf_counter()
             out = fn(*args, **kwargs)
@@ -214,7 +211,6 @@ class Sections:
 
 def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: bool) -> dict:
     """One instrumented run (see the module docstring); returns the section split."""
-    from otshare import sharing
     from otshare.train import loop
 
     config = make_config(n, eval_every, learning_starts)
@@ -298,11 +294,8 @@ def profile(task_counts: list[int], quick: bool) -> dict:
         timed["cprofile_top_tottime"] = prof["cprofile_top_tottime"]
         results.append(timed)
     return {
-        "benchmark": "train_profile",
-        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(),
-        "command": "python benchmarks/train_throughput.py --profile " + " ".join(map(str, task_counts))
-                   + (" --quick" if quick else ""),
+        **result_header("train_profile", "python benchmarks/train_throughput.py --profile "
+                        + " ".join(map(str, task_counts)), quick),
         "loadavg": os.getloadavg(),
         "runs": results,
     }
