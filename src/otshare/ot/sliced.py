@@ -35,14 +35,22 @@ def random_directions(
     >>> random_directions(3, 2, seed=0).shape
     (2, 3)
     """
-    rng = np.random.default_rng(seed)
-    shape = (d, check_count(n_projections, "n_projections"))
-    # float32 draws directly in float32: on the training path drawing float64 normals and casting
-    # them took most of the sliced distance's time (benchmarks/ot_kernels.py).
-    draw_dtype = np.float32 if np.dtype(dtype) == np.float32 else np.float64
-    theta = rng.standard_normal(shape, dtype=draw_dtype)
+    theta = gaussian_columns(check_count(n_projections, "n_projections"), d,
+                             np.random.default_rng(seed), dtype)
     theta /= np.linalg.norm(theta, axis=0, keepdims=True)
     return theta.astype(dtype, copy=False)
+
+
+def gaussian_columns(n: int, d: int, rng: np.random.Generator, dtype=np.float64) -> np.ndarray:
+    """(d, n) standard normal draws: :func:`random_directions` before the normalisation.
+
+    For callers that normalise later (the trainer's sliced rule divides each direction's result
+    by its length instead). float32 is drawn directly in float32: on the training path drawing
+    float64 normals and casting them took most of the sliced distance's time
+    (benchmarks/ot_kernels.py).
+    """
+    draw_dtype = np.float32 if np.dtype(dtype) == np.float32 else np.float64
+    return rng.standard_normal((d, n), dtype=draw_dtype)
 
 
 def sliced_wasserstein_sorted(

@@ -9,6 +9,7 @@ import numpy as np
 import ot
 
 from otshare.ot import max_sliced_wasserstein, random_directions
+from otshare.ot.sliced import gaussian_columns
 
 __all__ = [
     "ShareDecision",
@@ -119,7 +120,7 @@ def _direction_source(
     def draw(d: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         size = min(config.direction_pool, max(POOL_FLOATS // d, L))
         if config.direction_pool == 0 or size <= L:
-            g = rng.standard_normal((d, L), dtype=np.float32)  # = random_directions' draw
+            g = gaussian_columns(L, d, rng, np.float32)  # random_directions without the norm
             return g, np.linalg.norm(g, axis=0)
         if d not in pool:
             pool[d] = np.ascontiguousarray(random_directions(size, d, rng, dtype=np.float32).T)
