@@ -27,7 +27,14 @@ The ``ot`` overhead is the median over repeats of the within-repeat ratio
 machine hits both alike). The host time of the rule itself is also timed alone (``n`` calls of the
 rule on batches of the same shape, as ``_run`` makes them) to explain the difference.
 
-Target: ``ot`` adds at most 10% to a ``full`` sharing round, for 2 and for 6 tasks.
+Two settings, each for 2 and 6 tasks: this process as it is started (on this machine it may use
+both CPUs, as a single ``otshare train`` does, so the ``ot`` round computes the rule on the host
+while XLA runs the self update: ``otshare.train.loop._overlap_rule``), and a child process pinned
+to one CPU before JAX starts, as every worker of ``otshare reproduce`` is, where the round makes
+one fused call instead. Each case records its CPUs and ``rule_overlapped``.
+
+Target: ``ot`` adds at most 10% to a ``full`` sharing round, for 2 and for 6 tasks (reported for
+both settings).
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ import argparse
 import datetime as _dt
 import json
 import os
+import subprocess
 
 # As `otshare train` runs (otshare.cli.SINGLE_THREAD_XLA), unless XLA_FLAGS is set already.
 os.environ.setdefault(
@@ -122,6 +130,8 @@ def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int
     host = rule_host_time(n_tasks, 5)
     return {
         "n_tasks": n_tasks,
+        "cpus": sorted(os.sched_getaffinity(0)),
+        "rule_overlapped": loop._overlap_rule(),
         "rounds_per_segment": rounds,
         "repeats": repeats,
         "warm_rounds_after_learning_starts": warm_rounds,
@@ -137,11 +147,30 @@ def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int
     }
 
 
-def run(quick: bool) -> dict:
+def measure_all(quick: bool) -> list[dict]:
     rounds, repeats, warm = (20, 3, 5) if quick else (100, 9, 20)
-    cases = [measure(n, rounds, repeats, warm) for n in (2, 6)]
+    return [measure(n, rounds, repeats, warm) for n in (2, 6)]
+
+
+def run_pinned_child(quick: bool) -> list[dict]:
+    """The same measurement in a child process pinned to one CPU, as a sweep worker runs."""
+    cmd = [sys.executable, __file__, "--pinned-child"] + (["--quick"] if quick else [])
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _setting(case: dict) -> str:
+    if case["rule_overlapped"]:
+        return f"{len(case['cpus'])} CPUs, rule overlapped with the self update"
+    return f"{len(case['cpus'])} CPU, one fused call (as a sweep worker)"
+
+
+def run(quick: bool) -> dict:
+    cases = measure_all(quick)
+    if len(os.sched_getaffinity(0)) >= 2:
+        cases += run_pinned_child(quick)
     targets = [
-        {"name": f"ot round time / full round time - 1, {c['n_tasks']} tasks",
+        {"name": f"ot round time / full round time - 1, {c['n_tasks']} tasks, {_setting(c)}",
          "value": c["ot_overhead"], "target": TARGET, "met": c["ot_overhead"] <= TARGET}
         for c in cases
     ]
@@ -157,12 +186,14 @@ def run(quick: bool) -> dict:
 
 def print_table(res: dict) -> None:
     print(f"training round time, ot vs full sharing ({res['date']}; {res['method']})")
-    print(f"| {'tasks':>5s} | {'full ms/round':>13s} | {'ot ms/round':>11s} | {'ot overhead':>11s} | "
+    print(f"| {'tasks':>5s} | {'CPUs':>4s} | {'rule overlapped':>15s} | {'full ms/round':>13s} | "
+          f"{'ot ms/round':>11s} | {'ot overhead':>11s} | "
           f"{'rule host ms/round (full, ot)':>29s} | {'loadavg':>11s} |")
-    print(f"|{'-' * 7}|{'-' * 15}|{'-' * 13}|{'-' * 13}|{'-' * 31}|{'-' * 13}|")
+    print(f"|{'-' * 7}|{'-' * 6}|{'-' * 17}|{'-' * 15}|{'-' * 13}|{'-' * 13}|{'-' * 31}|{'-' * 13}|")
     for c in res["cases"]:
         h = c["rule_host_ms_per_round"]
-        print(f"| {c['n_tasks']:5d} | {c['full_ms_per_round']:13.2f} | {c['ot_ms_per_round']:11.2f} | "
+        print(f"| {c['n_tasks']:5d} | {len(c['cpus']):4d} | {str(c['rule_overlapped']):>15s} | "
+              f"{c['full_ms_per_round']:13.2f} | {c['ot_ms_per_round']:11.2f} | "
               f"{100 * c['ot_overhead']:10.1f}% | {h['full']:13.3f}, {h['ot']:13.3f} | "
               f"{c['loadavg_before'][0]:4.2f}->{c['loadavg_after'][0]:4.2f} |")
     print("targets:")
@@ -177,7 +208,12 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/sharing_overhead.json"))
     parser.add_argument("--exp-rule", action="store_true",
                         help="EXPERIMENT: time the rule loop against a batched prototype and exit")
+    parser.add_argument("--pinned-child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.pinned_child:  # before JAX starts: XLA sizes its thread pool from the allowed CPUs
+        os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})
+        print(json.dumps(measure_all(args.quick)))
+        return
     if args.exp_rule:
         res = {"experiment": "exp_compare_rule", "date": _dt.datetime.now(_dt.timezone.utc)
                .isoformat(timespec="seconds"), "machine": machine(), "loadavg": os.getloadavg(),

@@ -216,13 +216,15 @@ def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: boo
     config = make_config(n, eval_every, learning_starts)
     sec = Sections()
     saved = {name: getattr(loop, name) for name in
-             ("_act_all", "_self_step", "_share_step", "add", "sample", "_features", "evaluate",
+             ("_act_all", "_self_step", "_share_step", "_share_only_step", "add", "sample", "_features", "evaluate",
               "_save_checkpoint", "_write_csv", "make_rule")}
     inner_eval = saved["evaluate"]
     try:
         loop._act_all = sec.wrap("act (_act_all, blocked)", saved["_act_all"], block=True)
         loop._self_step = sec.wrap("jitted self step", saved["_self_step"], block=True)
         loop._share_step = sec.wrap("jitted self+share step", saved["_share_step"], block=True)
+        loop._share_only_step = sec.wrap("jitted share step (after the rule)",
+                                         saved["_share_only_step"], block=True)
         loop.add = sec.wrap("buffer add", saved["add"])
         loop.sample = sec.wrap("buffer sample", saved["sample"])
         loop._features = sec.wrap("features (uint8 -> float32)", saved["_features"])

@@ -164,3 +164,17 @@ def test_tasks_with_keyword_arguments_and_position_features(tmp_path):
     assert tasks == {"OTShare/MultiColorRoom-v0:n_goals=3,target_color=red",
                      "OTShare/MultiColorRoom-v0:n_goals=3,target_color=blue"}
     assert all(float(r["d_self"]) >= 0 for r in rows(out / "metrics.csv"))
+
+
+@pytest.mark.parametrize("overlap", [True, False])
+def test_rule_overlapped_with_the_self_update_gives_the_same_run(overlap, tiny_run, tmp_path,
+                                                                  monkeypatch):
+    # the round either dispatches the self update before the host computes the distances and
+    # makes the share updates in a second call, or makes one fused call: same run either way
+    from otshare.train import loop
+
+    monkeypatch.setattr(loop, "_overlap_rule", lambda: overlap)
+    out = tmp_path / "run"
+    train(get_preset("tiny"), out, progress=False)
+    assert rows(out / "metrics.csv") == rows(tiny_run / "metrics.csv")
+    assert rows(out / "sharing.csv") == rows(tiny_run / "sharing.csv")

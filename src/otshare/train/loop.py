@@ -13,7 +13,9 @@ Environment steps are round-robin, so an n-task run of ``total_steps`` gives eac
 ``total_steps // n``. All agents' states are stacked along a leading task axis and updated by one
 jitted, ``vmap``-ed call per round; the batches are sampled on host from NumPy buffers, and the
 sharing distances are computed there too (on CPU that is where the sliced distance is fastest,
-see ``otshare.ot.kernels``).
+see ``otshare.ot.kernels``). Where a second CPU or an accelerator is free, a measuring rule's
+round makes two calls instead, so that the distances are computed while XLA runs the self update
+(:func:`_overlap_rule`).
 
 Every ``eval_every`` agent steps the agents are evaluated on separate environments, one metrics row
 per task is built, a checkpoint holding the whole run state (and those rows) is written atomically,
@@ -123,6 +125,12 @@ def _self_step(states, batch: sac.Batch, key):
 def _share_step(states, batch: sac.Batch, share_batches: sac.Batch, share_weights, key):
     """Self update, then one share update per leading entry of ``share_batches`` (k, n, B, ...)."""
     states, metrics, key = _self_step(states, batch, key)
+    states, key = _share_updates(states, share_batches, share_weights, key)
+    return states, metrics, key
+
+
+def _share_updates(states, share_batches: sac.Batch, share_weights, key):
+    """The share updates of :func:`_share_step` alone (traced inside it, or jitted alone)."""
 
     def one_share(carry, xs):
         st, k = carry
@@ -133,7 +141,27 @@ def _share_step(states, batch: sac.Batch, share_batches: sac.Batch, share_weight
         return (st, k), None
 
     (states, key), _ = jax.lax.scan(one_share, (states, key), (share_batches, share_weights))
-    return states, metrics, key
+    return states, key
+
+
+_share_only_step = jax.jit(_share_updates)
+
+
+def _overlap_rule() -> bool:
+    """Whether a round dispatches its self update before the sharing rule runs on the host.
+
+    JAX dispatches asynchronously, so the rule's NumPy work then overlaps XLA's self update,
+    and the share updates follow in a second call (same updates, same order, same keys as the
+    fused :func:`_share_step`). That pays where the two can run at once: on an accelerator, or
+    when this process may use a second CPU. A process pinned to one CPU (a sweep worker) keeps
+    the one fused call: there the extra call cost 0.8 ms per 2-task round (benchmarks/NOTES.md).
+    """
+    if jax.default_backend() != "cpu":
+        return True
+    try:
+        return len(os.sched_getaffinity(0)) >= 2
+    except AttributeError:  # no affinity API (macOS)
+        return (os.cpu_count() or 1) >= 2
 
 
 # --------------------------------------------------------------------------- run state
@@ -427,6 +455,7 @@ def _run_rounds(config: TrainConfig, paths: RunPaths, state: RunState, labels: l
     total = config.agent_steps
     greedy_false = jnp.asarray(False)
     n_actions = state.envs[0].action_space.n
+    overlap_rule = _overlap_rule()
 
     from otshare.train.progress import TrainProgress
 
@@ -471,6 +500,10 @@ def _run_rounds(config: TrainConfig, paths: RunPaths, state: RunState, labels: l
                                cfg.batch_size, state.rng)
                 own = Transitions(*(f[:n] for f in drawn))
                 negatives = Transitions(*(f[n:] for f in drawn))
+                batch = _to_batch(own)
+                overlap = bool(k) and rule.measures and overlap_rule
+                if overlap:  # XLA runs the self update while the host measures (_overlap_rule)
+                    state.learners, metrics, state.key = _self_step(state.learners, batch, state.key)
                 weights = np.zeros((k, n), np.float32)
                 if k:
                     if rule.measures:
@@ -495,13 +528,16 @@ def _run_rounds(config: TrainConfig, paths: RunPaths, state: RunState, labels: l
                             acc[1] += float(dec.d_self[s * n + i])
                             acc[2] += float(dec.d_share[s * n + i])
                             acc[3] += 1
-                batch = _to_batch(own)
                 if weights.any():
                     shared = _to_batch(Transitions(*(
                         f.reshape((k, n) + f.shape[1:]) for f in negatives)))
-                    state.learners, metrics, state.key = _share_step(
-                        state.learners, batch, shared, weights, state.key)
-                else:
+                    if overlap:
+                        state.learners, state.key = _share_only_step(
+                            state.learners, shared, weights, state.key)
+                    else:
+                        state.learners, metrics, state.key = _share_step(
+                            state.learners, batch, shared, weights, state.key)
+                elif not overlap:
                     state.learners, metrics, state.key = _self_step(state.learners, batch, state.key)
                 for name, value in metrics.items():
                     sums = state.window.metric_sums.setdefault(name, np.zeros(n))
