@@ -153,6 +153,13 @@ def result_header(name: str, command: str, quick: bool) -> dict:
     }
 
 
+def write_result(path: Path, result: dict) -> None:
+    """Write a benchmark's JSON (creating its folder) and say where."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {path}")
+
+
 def calibrate(fn, min_time: float) -> int:
     """Calls per repeat so that one repeat takes at least ``min_time`` seconds."""
     n = 1
@@ -648,9 +655,7 @@ def main() -> None:
         return
     res = run(args.quick)
     print_table(res)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(res, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_result(args.out, res)
 
 
 if __name__ == "__main__":

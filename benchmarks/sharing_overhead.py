@@ -57,7 +57,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sac_update import machine, result_header  # noqa: E402
+from sac_update import machine, result_header, write_result  # noqa: E402
 
 TARGET = 0.10
 
@@ -219,15 +219,11 @@ def main() -> None:
                .isoformat(timespec="seconds"), "machine": machine(), "loadavg": os.getloadavg(),
                "ms_per_round": {str(n): exp_compare_rule(n) for n in (2, 6)}}
         print(json.dumps(res["ms_per_round"], indent=1))
-        out = args.out.with_name("sharing_rule_experiment.json")
-        out.write_text(json.dumps(res, indent=2) + "\n")
-        print(f"wrote {out}")
+        write_result(args.out.with_name("sharing_rule_experiment.json"), res)
         return
     res = run(args.quick)
     print_table(res)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(res, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_result(args.out, res)
 
 
 

@@ -63,7 +63,7 @@ from pathlib import Path
 
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sac_update import result_header  # noqa: E402
+from sac_update import result_header, write_result  # noqa: E402
 
 FLAT_TARGET = 0.20
 MEMORY_TARGET_MIB = 1.5 * 1024
@@ -335,22 +335,17 @@ def main() -> None:
         res = profile(args.profile, args.quick)
         print_profile(res)
         out = args.out or Path("benchmarks/results/train_profile.json")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(res, indent=2) + "\n")
+        write_result(out, res)
         for r in res["runs"]:
             (out.parent / f"train_profile_{r['n_tasks']}.txt").write_text(
                 r["cprofile_top_tottime"] + "\n" + r["cprofile_top_cumulative"])
-        print(f"wrote {out}")
         return
     env_extra = None if args.blas_threads is None else {"OPENBLAS_NUM_THREADS": str(args.blas_threads)}
     res = run(args.quick, env_extra)
     print_table(res)
     default = "train_throughput.json" if env_extra is None else \
         f"train_throughput_blas{args.blas_threads}.json"
-    out = args.out or Path("benchmarks/results") / default
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(res, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_result(args.out or Path("benchmarks/results") / default, res)
 
 
 if __name__ == "__main__":
