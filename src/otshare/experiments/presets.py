@@ -6,7 +6,6 @@ A preset is a complete :class:`~otshare.config.TrainConfig`; command-line flags 
 
 from __future__ import annotations
 
-
 from otshare.agents.ppo import PPOConfig
 from otshare.agents.sac import SACConfig
 from otshare.config import TrainConfig

@@ -133,7 +133,7 @@ def _sliced(config: SharingConfig) -> BatchDistance:
     """SW_1 by sort and match (thesis Alg. 5) for all k pairs of a round in one projection.
 
     One set of ``n_projections`` directions is used per call (per round), shared by every pair
-    and by D_self and D_share; each anchor is projected and sorted once. The 3k batches are
+    and by D_self and D_share; a pair's anchor is projected and sorted once for both of them. The 3k batches are
     projected straight into one (3kB, L) array (no concatenated copy of the inputs), sorted
     along contiguous rows, and each direction's mean |difference| is divided by its length
     (see :func:`_direction_source`). The value is :func:`otshare.ot.sliced_wasserstein_sorted`
