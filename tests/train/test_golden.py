@@ -1,0 +1,134 @@
+"""Golden runs: the values a tiny run of every rule and learner writes, committed, compared bit
+for bit.
+
+A refactor of the trainer must not change what a run computes. Each case below trains a tiny
+config and compares every value of its ``metrics.csv`` and ``sharing.csv`` (timings excepted)
+with ``tests/train/golden/<case>.json``, written on the day the case was added. A difference in
+any digit fails. When a change is *meant* to change a run's numbers, regenerate and say in the
+commit which rows changed and why::
+
+    .venv/bin/python tests/train/test_golden.py            # rewrites tests/train/golden/*.json
+
+The values depend on the XLA build and the CPU's instruction set: the files record the versions
+they were written with, and on another JAX version the test is skipped rather than failed.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+GOLDEN = Path(__file__).parent / "golden"
+VOLATILE = {"env_steps_per_s", "wall_time_s"}  # timings: the only columns allowed to differ
+# Columns renamed since the golden files were written: new name -> name in the files.
+RENAMED: dict[str, str] = {}
+
+
+def _cases():
+    from otshare.agents.config import PPOConfig, SACConfig
+    from otshare.config import TrainConfig
+    from otshare.sharing import SharingConfig
+
+    rooms = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
+    three = ("OTShare/EmptyRoom-TopLeft-v0", "OTShare/EmptyRoom-TopRight-v0",
+             "OTShare/EmptyRoom-BottomRight-v0")
+    sac = SACConfig(buffer_size=300, batch_size=16, learning_starts=40)
+    base = TrainConfig(tasks=rooms, total_steps=320, eval_every=80, eval_episodes=2, sac=sac)
+    return {
+        "sac-none": dataclasses.replace(base, sharing="none"),
+        "sac-full": dataclasses.replace(base, sharing="full"),
+        "sac-ot": dataclasses.replace(base, sharing="ot"),
+        "sac-ot-all-3tasks": dataclasses.replace(
+            base, tasks=three, total_steps=300, eval_every=50, share_with="all",
+            ot=SharingConfig(max_weight=0.8)),
+        "sac-cds-all-3tasks": dataclasses.replace(
+            base, tasks=three, total_steps=300, eval_every=50, sharing="cds", share_with="all"),
+        "sac-oracle": dataclasses.replace(base, tasks=three, total_steps=300, eval_every=50,
+                                          sharing="oracle", groups=("0+1",)),
+        "sac-full-nstep": dataclasses.replace(
+            base, sharing="full", sac=dataclasses.replace(sac, n_step=3)),
+        "sac-ot-relabel": dataclasses.replace(
+            base, tasks=("OTShare/MultiColorRoom-v0:n_goals=2,target_color=red",
+                         "OTShare/MultiColorRoom-v0:n_goals=2,target_color=green"),
+            share_reward="relabel"),
+        "ppo": TrainConfig(tasks=rooms, algo="ppo", sharing="none", total_steps=2 * 256,
+                           eval_episodes=2, ppo=PPOConfig(num_steps=64, minibatch_size=32,
+                                                          update_epochs=2)),
+    }
+
+
+def _read(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open(newline="") as fh:
+        return [{RENAMED.get(k, k): v for k, v in r.items() if k not in VOLATILE}
+                for r in csv.DictReader(fh)]
+
+
+def _versions() -> dict:
+    import importlib.metadata as md
+
+    return {p: md.version(p) for p in ("jax", "jaxlib", "flax", "optax", "numpy", "minigrid",
+                                       "gymnasium")}
+
+
+def _run(name: str, out: Path) -> dict:
+    from otshare.train import train
+
+    train(_cases()[name], out, progress=False)
+    return {"metrics": _read(out / "metrics.csv"), "sharing": _read(out / "sharing.csv")}
+
+
+CASES = ("sac-none", "sac-full", "sac-ot", "sac-ot-all-3tasks", "sac-cds-all-3tasks",
+         "sac-oracle", "sac-full-nstep", "sac-ot-relabel", "ppo")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", CASES)
+def test_run_matches_its_golden_values(name, tmp_path):
+    golden = json.loads((GOLDEN / f"{name}.json").read_text())
+    if golden["versions"]["jax"] != _versions()["jax"]:
+        pytest.skip(f"golden values written with jax {golden['versions']['jax']}")
+    got = _run(name, tmp_path / name)
+    for table in ("metrics", "sharing"):
+        want = golden[table]
+        assert len(got[table]) == len(want), f"{table}.csv: {len(got[table])} rows, want {len(want)}"
+        for k, (g, w) in enumerate(zip(got[table], want)):
+            assert g == w, f"{table}.csv row {k} differs: {_diff(g, w)}"
+
+
+def _diff(got: dict, want: dict) -> str:
+    keys = sorted(set(got) | set(want))
+    return "; ".join(f"{k}: {got.get(k)!r} (golden {want.get(k)!r})" for k in keys
+                     if got.get(k) != want.get(k))
+
+
+def test_golden_files_cover_every_case_and_hold_values():
+    for name in CASES:
+        data = json.loads((GOLDEN / f"{name}.json").read_text())
+        assert data["metrics"], name
+        returns = [float(r["eval_return"]) for r in data["metrics"]]
+        assert all(math.isfinite(r) for r in returns), name
+
+
+def main() -> None:
+    import tempfile
+
+    GOLDEN.mkdir(exist_ok=True)
+    names = sys.argv[1:] or CASES
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in names:
+            data = {"versions": _versions(), **_run(name, Path(tmp) / name)}
+            (GOLDEN / f"{name}.json").write_text(json.dumps(data, indent=1) + "\n")
+            print(f"wrote {GOLDEN / name}.json: {len(data['metrics'])} metrics rows, "
+                  f"{len(data['sharing'])} sharing rows")
+
+
+if __name__ == "__main__":
+    main()
