@@ -108,7 +108,7 @@ _INTERRUPTED_HINT: list[str] = []
 def run_train(args: Train, default: TrainConfig) -> None:
     from otshare.config import save_config
     from otshare.train import resume, train
-    from otshare.train.loop import run_status
+    from otshare.train.run_dir import run_status
 
     if args.resume is not None:
         if args.config != default or args.out or args.preset or args.config_file or args.learner:

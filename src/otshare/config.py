@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from otshare.agents.config import PPOConfig, SACConfig
+from otshare.agents.registry import LEARNERS
 from otshare.sharing import RULES, SharingConfig
 from otshare.sharing.labels import LABELS
 from otshare.sharing.rules import CDSConfig
@@ -121,8 +122,8 @@ class TrainConfig:
     """Reward of shared transitions: source (the other task's, the thesis), zero (reward 0, as UDS), relabel (the receiving task's reward function; tasks must provide one)."""
     groups: tuple[str, ...] = ()
     """Declared task groups, each a +-separated list of tasks (index from 0 or label as in --tasks), e.g. 0+1 2+3; tasks named in none are groups of their own. Used by the oracle rule and compare's reports."""
-    algo: Literal["sac", "ppo"] = "sac"
-    """Learner: sac (with sharing) or ppo (each task alone, no sharing)."""
+    algo: Literal[tuple(LEARNERS)] = "sac"  # type: ignore[valid-type]  # the learner registry
+    """Learner: sac (with sharing) or ppo (each task alone, no sharing); otshare.agents.registry."""
     seed: int = 0
     """Seed of everything: parameters, replay sampling, environments, directions."""
     total_steps: int = 100_000
@@ -153,8 +154,8 @@ class TrainConfig:
             parse_task(t)
         if self.sharing not in RULES:
             raise ValueError(f"sharing must be one of {', '.join(RULES)}; got {self.sharing!r}")
-        if self.algo not in ("sac", "ppo"):
-            raise ValueError(f"algo must be sac or ppo; got {self.algo!r}")
+        if self.algo not in LEARNERS:
+            raise ValueError(f"algo must be one of {', '.join(LEARNERS)}; got {self.algo!r}")
         if self.total_steps < len(self.tasks):
             raise ValueError(
                 f"total_steps must be at least the number of tasks ({len(self.tasks)}), "

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from otshare.agents import ppo
+from otshare.train.onpolicy import train_task
 from otshare.agents.networks import spec_from_spaces
 
 SPEC = spec_from_spaces(gym.spaces.Box(0, 255, (7, 7, 3), np.uint8), gym.spaces.Discrete(3))
@@ -102,12 +103,12 @@ def test_value_loss_by_hand():
 def test_act_returns_consistent_log_prob_and_value():
     state = ppo.init(jax.random.key(0), SPEC, SMALL)
     obs = make_rollout().obs
-    action, log_prob, value = ppo.act(state, obs, jax.random.key(1), False)
+    action, log_prob, value = ppo.act_with_value(state, obs, jax.random.key(1), False)
     assert action.shape == log_prob.shape == value.shape == (10,)
     logits = ppo._actor(SPEC, SMALL).apply(state.params["actor"], obs)
     expected = jax.nn.log_softmax(logits)[np.arange(10), action]
     np.testing.assert_allclose(log_prob, expected, rtol=1e-5)
-    a0, _, v0 = ppo.act(state, obs[0], jax.random.key(1), True)
+    a0, _, v0 = ppo.act_with_value(state, obs[0], jax.random.key(1), True)
     assert a0.shape == () and int(a0) == int(jnp.argmax(logits[0]))
     np.testing.assert_allclose(v0, value[0], rtol=1e-5)
 
@@ -117,7 +118,7 @@ def test_update_runs_deterministically_and_traces_once():
 
     def counted(*args):
         traces.append(1)
-        return ppo._update(*args)
+        return ppo.update_body(*args)
 
     update = jax.jit(counted)
 
@@ -165,8 +166,8 @@ def test_config_has_table_4_2_defaults():
 
 def test_train_ppo_from_id_is_deterministic():
     config = ppo.PPOConfig(num_steps=64, minibatch_size=32, update_epochs=1)
-    state, h1 = ppo.train_ppo("MiniGrid-Empty-5x5-v0", config, seed=3, total_steps=128)
-    _, h2 = ppo.train_ppo("MiniGrid-Empty-5x5-v0", config, seed=3, total_steps=128)
+    state, h1 = train_task(ppo, "MiniGrid-Empty-5x5-v0", config, seed=3, total_steps=128)
+    _, h2 = train_task(ppo, "MiniGrid-Empty-5x5-v0", config, seed=3, total_steps=128)
     assert state.spec.n_actions == 7 and state.spec.obs_shape == (7, 7, 3)  # ImgObsWrapper applied
     assert len(h1) == 2 and h1[-1]["global_step"] == 128
     np.testing.assert_equal(h1, h2)
@@ -174,17 +175,17 @@ def test_train_ppo_from_id_is_deterministic():
 
 def test_train_ppo_rejects_bad_budget():
     with pytest.raises(ValueError, match="total_steps"):
-        ppo.train_ppo("MiniGrid-Empty-5x5-v0", SMALL, seed=0, total_steps=0)
+        train_task(ppo, "MiniGrid-Empty-5x5-v0", SMALL, seed=0, total_steps=0)
 
 
 @pytest.mark.slow
 def test_ppo_solves_empty_5x5():
     from _helpers import empty_5x5, greedy_return
 
-    state, history = ppo.train_ppo(empty_5x5(), ppo.PPOConfig(), seed=0, total_steps=9000)
+    state, history = train_task(ppo, empty_5x5(), ppo.PPOConfig(), seed=0, total_steps=9000)
     assert history[-1]["episode_return"] > 0.9
     ret, success = greedy_return(
-        empty_5x5(), lambda o: int(ppo.act(state, o, jax.random.key(0), True)[0]), seed=100,
+        empty_5x5(), lambda o: int(ppo.act(state, o, jax.random.key(0), True)), seed=100,
         episodes=5,
     )
     assert success == 1.0 and ret > 0.9

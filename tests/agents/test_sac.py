@@ -271,7 +271,7 @@ def test_update_traces_once():
 
     def counted(*args):
         traces.append(1)
-        return sac._update(*args)
+        return sac.update_body(*args)
 
     update = jax.jit(counted)
     state = sac.init(jax.random.key(0), SPEC, sac.SACConfig())

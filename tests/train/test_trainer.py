@@ -69,6 +69,7 @@ def test_refuses_to_overwrite_a_run(tiny_run, tmp_path):
 
     part = tmp_path / "part"
     shutil.copytree(tiny_run, part)
+    (part / "done.json").unlink()  # the run's end not reached
     lines = (part / "metrics.csv").read_text().splitlines()
     (part / "metrics.csv").write_text("\n".join(lines[:3]) + "\n")
     with pytest.raises(FileExistsError, match=f"unfinished run; continue it with otshare train "

@@ -154,13 +154,19 @@ def test_n_step_batches_bootstrap_with_gamma_to_the_m(stub, tmp_path, monkeypatc
     # batches must be a stored row, with the discount gamma ** (rewards summed in that row)
     stub([0.5, 0.5], measures=False)
     seen = []
-    fused = loop._share_step
+    real_steps = loop.replay_steps
 
-    def spy(states, batch, shared, weights, key):
-        seen.append((jax.device_get(batch), jax.device_get(shared)))
-        return fused(states, batch, shared, weights, key)
+    def with_spy(module):  # the round's fused self+share step, watched
+        steps = real_steps(module)
 
-    monkeypatch.setattr(loop, "_share_step", spy)
+        def spy(states, batch, shared, weights, key):
+            seen.append((jax.device_get(batch), jax.device_get(shared)))
+            return steps.share_step(states, batch, shared, weights, key)
+
+        return steps._replace(share_step=spy)
+
+    monkeypatch.setattr(loop, "replay_steps", with_spy)
+    monkeypatch.setattr(loop, "overlap_rule", lambda: False)  # the fused call
     config = TrainConfig(tasks=tasks(2), sharing="stub", seed=2, total_steps=2 * 12,
                          eval_every=12, eval_episodes=1,
                          sac=sac.SACConfig(buffer_size=64, batch_size=16, learning_starts=12,
@@ -188,7 +194,7 @@ def test_n_step_batches_bootstrap_with_gamma_to_the_m(stub, tmp_path, monkeypatc
 @pytest.mark.parametrize("measures", [True, False])
 def test_share_update_is_sac_update_on_the_partner_batch_with_the_rule_weight(
         overlap, measures, stub, tmp_path, monkeypatch):
-    monkeypatch.setattr(loop, "_overlap_rule", lambda: overlap)
+    monkeypatch.setattr(loop, "overlap_rule", lambda: overlap)
     rule = stub([0.37, 0.81], measures)
     before, after = _run(_config(2), tmp_path / "run")
     assert before.agent_step == L - 1 and after.agent_step == L
@@ -216,7 +222,7 @@ def test_share_update_is_sac_update_on_the_partner_batch_with_the_rule_weight(
 @pytest.mark.parametrize("overlap", [True, False])
 def test_share_with_all_updates_on_every_partner_in_turn_with_its_weight(overlap, stub, tmp_path,
                                                                          monkeypatch):
-    monkeypatch.setattr(loop, "_overlap_rule", lambda: overlap)
+    monkeypatch.setattr(loop, "overlap_rule", lambda: overlap)
     weights = np.array([[0.2, 0.5, 0.9], [0.7, 0.3, 0.6]])  # [s, i]: s-th share update of task i
     rule = stub(weights.ravel())
     before, after = _run(_config(3, share_with="all"), tmp_path / "run")
@@ -283,7 +289,7 @@ def _relabelled_batch(buffers, source: int, receiver: int, mode: str) -> sac.Bat
 @pytest.mark.parametrize("mode", ["source", "zero", "relabel"])
 @pytest.mark.parametrize("overlap", [True, False])
 def test_shared_batch_carries_the_reward_label(mode, overlap, stub, tmp_path, monkeypatch):
-    monkeypatch.setattr(loop, "_overlap_rule", lambda: overlap)
+    monkeypatch.setattr(loop, "overlap_rule", lambda: overlap)
     stub([0.6, 0.9])
     before, after = _run(_config(2, share_reward=mode), tmp_path / "run")
     buf = after.buffers

@@ -26,7 +26,9 @@ _NAMES = {
     "PPOState": "otshare.agents.ppo",
     "Rollout": "otshare.agents.ppo",
     "compute_gae": "otshare.agents.ppo",
-    "train_ppo": "otshare.agents.ppo",
+    "registry": "otshare.agents.registry",
+    "LEARNERS": "otshare.agents.registry",
+    "get_learner": "otshare.agents.registry",
 }
 
 __all__ = list(_NAMES)

@@ -1,7 +1,7 @@
 """PPO with the clipped surrogate and GAE (Schulman et al. 2017; CleanRL ``ppo.py`` names).
 
-PPO is on-policy, so each task is trained alone (:func:`train_ppo`): the environment runs on the
-host (gymnasium), the per-step policy call and the whole update (``update_epochs`` passes of
+PPO is on-policy, so each task is trained alone (:func:`otshare.train.onpolicy.train_task`): the
+environment runs on the host (gymnasium), the per-step policy call and the whole update (``update_epochs`` passes of
 shuffled minibatches) are jitted.
 
 .. math::
@@ -51,6 +51,8 @@ __all__ = [
     "Rollout",
     "init",
     "act",
+    "act_with_value",
+    "act_step",
     "update",
     "compute_gae",
     "rollout_gae",
@@ -58,12 +60,7 @@ __all__ = [
     "value_loss",
     "masked_mean",
     "ppo_loss",
-    "train_ppo",
 ]
-
-
-DEFAULT_STEPS = 100_000
-"""Environment steps of :func:`train_ppo` when none are given (thesis Table 4.2)."""
 
 
 class Rollout(NamedTuple):
@@ -151,7 +148,8 @@ def _act(state: PPOState, obs: jax.Array, key: jax.Array, greedy):
 
 
 @jax.jit
-def act(state: PPOState, obs: jax.Array, key: jax.Array, greedy: bool | jax.Array = False):
+def act_with_value(state: PPOState, obs: jax.Array, key: jax.Array,
+                   greedy: bool | jax.Array = False):
     """Sample an action and return it with its log-probability and the state value.
 
     Parameters
@@ -172,8 +170,17 @@ def act(state: PPOState, obs: jax.Array, key: jax.Array, greedy: bool | jax.Arra
 
 
 @jax.jit
-def _act_step(state: PPOState, obs: jax.Array, key: jax.Array, t: jax.Array):
-    # one dispatch per env step in train_ppo: fold the step index into the rollout key in-jit
+def act(state: PPOState, obs: jax.Array, key: jax.Array, greedy: bool | jax.Array = False):
+    """Sample ``a ~ pi(.|s)`` (or ``argmax pi`` when ``greedy``): the learner contract's act
+    (:func:`act_with_value` also returns the log-probability and the value)."""
+    return _act(state, obs, key, greedy)[0]
+
+
+@jax.jit
+def act_step(state: PPOState, obs: jax.Array, key: jax.Array, t: jax.Array):
+    """``(action, log_prob, value)`` of rollout step ``t``: one dispatch per env step of the
+    on-policy trainer (:mod:`otshare.train.onpolicy`), the step index folded into the rollout
+    key in-jit."""
     return _act(state, obs, jax.random.fold_in(key, t), False)
 
 
@@ -363,7 +370,7 @@ def _check_rollout(rollout: Rollout, spec: EnvSpec) -> int:
     return t
 
 
-def _update(state: PPOState, rollout: Rollout, key: jax.Array):
+def update_body(state: PPOState, rollout: Rollout, key: jax.Array):
     """Unjitted body of :func:`update`."""
     config, spec = state.config, state.spec
     t = _check_rollout(rollout, spec)
@@ -401,7 +408,7 @@ def _update(state: PPOState, rollout: Rollout, key: jax.Array):
     return state.replace(params=params, opt_state=opt_state, step=state.step + 1), metrics
 
 
-update = jax.jit(_update)
+update = jax.jit(update_body)
 update.__doc__ = """One PPO update on a rollout (jitted): GAE, then ``update_epochs`` passes of
 shuffled minibatches of the clipped surrogate + value loss - entropy bonus.
 
@@ -420,95 +427,3 @@ metrics : dict of str to scalar array
     ``loss``, ``pg_loss``, ``v_loss``, ``entropy``, ``approx_kl``, ``clipfrac`` (means over all
     minibatches of all epochs), ``explained_variance``, ``value_mean``, ``advantage_mean``.
 """
-
-
-# --------------------------------------------------------------------------- single-task training
-def train_ppo(
-    env_id_or_env,
-    config: PPOConfig = PPOConfig(),
-    seed: int = 0,
-    total_steps: int | None = None,
-) -> tuple[PPOState, list[dict[str, float]]]:
-    """Train PPO on one task: host-side gymnasium env, jitted policy step and update.
-
-    Parameters
-    ----------
-    env_id_or_env : str or gymnasium.Env
-        A registered id (made with :func:`otshare.envs.make_env`) or an env with a Box observation and
-        Discrete action space. An env passed in is reset with ``seed`` but not closed.
-    config : PPOConfig
-    seed : int
-        Seeds the parameters, the policy's samples and the env's first reset.
-    total_steps : int, optional
-        Environment steps; default 100000 (thesis Table 4.2). Rounded down to whole rollouts
-        (at least one).
-
-    Returns
-    -------
-    state : PPOState
-    history : list of dict
-        One row per update: ``global_step``, ``episodes`` (finished in that rollout),
-        ``episode_return`` and ``episode_length`` (their means, NaN if none finished) and the
-        update's metrics as floats.
-    """
-    total_steps = DEFAULT_STEPS if total_steps is None else int(total_steps)
-    if total_steps <= 0:
-        raise ValueError(f"total_steps must be > 0, got {total_steps}")
-    if isinstance(env_id_or_env, str):
-        from otshare.envs import make_env
-
-        env = make_env(env_id_or_env)
-    else:
-        env = env_id_or_env
-    spec = spec_from_env(env)
-    num_updates = max(1, total_steps // config.num_steps)
-    horizon = config.num_steps
-
-    key = jax.random.key(seed)
-    key, init_key = jax.random.split(key)
-    state = init(init_key, spec, config)
-    obs, _ = env.reset(seed=seed)
-    obs_buf = np.zeros((horizon,) + spec.obs_shape, env.observation_space.dtype)
-    next_obs_buf = np.zeros_like(obs_buf)
-    action_buf = np.zeros(horizon, np.int32)
-    log_prob_buf = np.zeros(horizon, np.float32)
-    value_buf = np.zeros(horizon, np.float32)
-    reward_buf = np.zeros(horizon, np.float32)
-    terminated_buf = np.zeros(horizon, np.float32)
-    truncated_buf = np.zeros(horizon, np.float32)
-    episode_return, episode_length = 0.0, 0
-    history: list[dict[str, float]] = []
-    global_step = 0
-
-    for _ in range(num_updates):
-        key, rollout_key, update_key = jax.random.split(key, 3)
-        finished_returns, finished_lengths = [], []
-        for t in range(horizon):
-            action, log_prob, value = _act_step(state, obs, rollout_key, t)
-            a = int(action)
-            next_obs, reward, terminated, truncated, _ = env.step(a)
-            obs_buf[t], next_obs_buf[t], action_buf[t] = obs, next_obs, a
-            log_prob_buf[t], value_buf[t], reward_buf[t] = float(log_prob), float(value), reward
-            terminated_buf[t], truncated_buf[t] = float(terminated), float(truncated)
-            episode_return += float(reward)
-            episode_length += 1
-            if terminated or truncated:
-                finished_returns.append(episode_return)
-                finished_lengths.append(episode_length)
-                episode_return, episode_length = 0.0, 0
-                obs, _ = env.reset()
-            else:
-                obs = next_obs
-        global_step += horizon
-        rollout = Rollout(obs_buf, action_buf, log_prob_buf, value_buf, reward_buf, next_obs_buf,
-                          terminated_buf, truncated_buf)
-        state, metrics = update(state, rollout, update_key)
-        row = {
-            "global_step": float(global_step),
-            "episodes": float(len(finished_returns)),
-            "episode_return": float(np.mean(finished_returns)) if finished_returns else math.nan,
-            "episode_length": float(np.mean(finished_lengths)) if finished_lengths else math.nan,
-        }
-        row.update({k: float(v) for k, v in metrics.items()})
-        history.append(row)
-    return state, history

@@ -68,6 +68,7 @@ __all__ = [
     "init",
     "act",
     "update",
+    "update_body",
     "soft_target",
     "critic_loss",
     "actor_loss",
@@ -375,8 +376,10 @@ def _check_batch(batch: Batch, weight: jax.Array, spec: EnvSpec) -> jax.Array:
     return jnp.broadcast_to(weight, (b,))
 
 
-def _update(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array):
-    """Unjitted body of :func:`update` (traced once per state structure and batch shape)."""
+def update_body(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array):
+    """Unjitted body of :func:`update`, for the trainer to ``vmap`` over tasks and fuse into
+    larger jitted steps (:mod:`otshare.train.round`); traced once per state structure and batch
+    shape."""
     del key  # exact expectations: the discrete update draws nothing (kept for the contract)
     config, spec = state.config, state.spec
     weight = _check_batch(batch, weight, spec)
@@ -489,7 +492,7 @@ def _update(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array):
     return new_state, metrics
 
 
-update = jax.jit(_update)
+update = jax.jit(update_body)
 update.__doc__ = """One discrete-SAC update on ``batch`` with per-sample ``weight`` (jitted).
 
 Order (as CleanRL ``sac_atari.py``): critics on the soft target; actor against the updated

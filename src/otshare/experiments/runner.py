@@ -35,6 +35,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
+from otshare.train.run_dir import RunPaths, is_finished as run_finished, read_done
+
 if TYPE_CHECKING:  # the real import happens in the worker, after its thread settings
     from otshare.config import TrainConfig
 
@@ -49,9 +51,10 @@ __all__ = [
     "run_one",
 ]
 
-DONE_FILE = "done.json"
-"""Marker written into a run directory after ``train``/``resume`` returned (and post-processing)."""
-LOG_FILE = "log.txt"
+DONE_FILE = RunPaths(Path()).done.name
+"""The run folder's ``done.json`` (:mod:`otshare.train.run_dir`): the trainer writes it when a run
+ends; the runner adds its fields (name, wall time, post steps) once the post steps are done."""
+LOG_FILE = RunPaths(Path()).log.name
 """Each run's stdout and stderr."""
 
 SINGLE_THREAD_ENV: dict[str, str] = {
@@ -108,8 +111,11 @@ class RunOutcome:
 
 
 def is_finished(run_dir: Path) -> bool:
-    """Whether ``run_dir`` holds a finished run (its ``done.json`` marker)."""
-    return (Path(run_dir) / DONE_FILE).is_file()
+    """Whether the sweep is done with ``run_dir``: the run is finished
+    (:func:`otshare.train.run_dir.is_finished`) and the runner recorded its post steps there.
+    A run the trainer finished whose post steps never ran is continued (``resume`` has nothing
+    left to train; the post steps then run)."""
+    return run_finished(run_dir) and "name" in read_done(run_dir)
 
 
 # --------------------------------------------------------------------------- the worker side
@@ -155,7 +161,7 @@ def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
     root = Path(run_dir)
     log = root / LOG_FILE
     if is_finished(root):
-        done = json.loads((root / DONE_FILE).read_text())
+        done = read_done(root)
         return {"name": name, "run_dir": run_dir, "status": "skipped",
                 "wall_time_s": float(done.get("wall_time_s", 0.0)), "log": str(log)}
     t0 = time.perf_counter()
@@ -165,13 +171,12 @@ def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
             print(f"=== {name}: started {time.strftime('%Y-%m-%d %H:%M:%S')} pid {os.getpid()}",
                   flush=True)
             from otshare.config import config_from_dict, config_to_dict
-            from otshare.train.loop import RunPaths, resume, train
+            from otshare.train.loop import resume, train
+            from otshare.train.run_dir import mark_finished
 
             cfg = config_from_dict(config)
             paths = RunPaths(root)
-            started = paths.config.is_file() and (
-                paths.checkpoint.exists() or paths.metrics.exists())
-            if started:
+            if paths.started():
                 saved = json.loads(paths.config.read_text())
                 if saved != json.loads(json.dumps(config_to_dict(cfg))):  # tuples as lists
                     raise ValueError(
@@ -186,10 +191,8 @@ def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
             for target in post:
                 _call(target, root)
             wall = time.perf_counter() - t0
-            (root / DONE_FILE).write_text(json.dumps({
-                "name": name, "wall_time_s": wall, "resumed": resumed,
-                "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            }, indent=2) + "\n")
+            mark_finished(paths, name=name, wall_time_s=wall, resumed=resumed,
+                          post=list(post))
             print(f"=== {name}: done in {wall:.1f} s", flush=True)
         return {"name": name, "run_dir": run_dir, "status": "done", "wall_time_s": wall,
                 "log": str(log), "resumed": resumed}

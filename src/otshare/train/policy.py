@@ -14,7 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from otshare.train.loop import RunPaths, read_run_config
+from otshare.agents.registry import learner_of
+from otshare.train.run_dir import RunPaths, read_run_config
 
 __all__ = ["load_policy"]
 
@@ -24,7 +25,8 @@ def load_policy(
 ) -> Callable[[np.ndarray], int]:
     """The policy of agent ``task_index`` of a finished (or checkpointed) run.
 
-    SAC runs read the learners from ``checkpoint.pkl``, PPO runs from ``ppo_task<i>.pkl``. The
+    Replay learners' runs (SAC) read the learners from ``checkpoint.pkl``, rollout learners' (PPO)
+    from ``learner_task<i>.pkl`` (``ppo_task<i>.pkl`` before 0.2). The
     callable samples from the policy with its own seeded key (``greedy=True``: argmax).
 
     It takes the observation the run trained on: for MiniGrid tasks the 7x7x3 image that
@@ -41,28 +43,23 @@ def load_policy(
         raise ValueError(f"task_index must be in 0..{len(config.tasks) - 1}, got {task_index}")
     key = [jax.random.PRNGKey(seed)]
     greedy_flag = jnp.asarray(greedy)
-    if config.algo == "ppo":
-        from otshare.agents import ppo
-
-        path = paths.ppo_state(task_index)
+    learner = learner_of(config)
+    module = learner.load()
+    if learner.kind == "rollout":  # each task's state in a file of its own
+        path = paths.learner_state(task_index)
         if not path.is_file():
-            raise FileNotFoundError(f"{path} is missing: the PPO run has not finished this task")
+            raise FileNotFoundError(f"{path} is missing: the run has not finished this task")
         with path.open("rb") as fh:
             state = jax.tree.map(jnp.asarray, pickle.load(fh))
-
-        def act(obs, key_):
-            return ppo.act(state, jnp.asarray(obs), key_, greedy_flag)[0]
-    else:
-        from otshare.agents import sac
-
+    else:  # the stacked learners of the last checkpoint
         if not paths.checkpoint.is_file():
             raise FileNotFoundError(f"{paths.checkpoint} is missing: no evaluation was reached")
         with paths.checkpoint.open("rb") as fh:
             learners = pickle.load(fh)["learners"]
         state = jax.tree.map(lambda x: jnp.asarray(x[task_index]), learners)
 
-        def act(obs, key_):
-            return sac.act(state, jnp.asarray(obs), key_, greedy_flag)
+    def act(obs, key_):
+        return module.act(state, jnp.asarray(obs), key_, greedy_flag)
 
     def policy(obs) -> int:
         if isinstance(obs, dict):

@@ -23,19 +23,20 @@ def short_task(label: str, abbreviate: bool = False) -> str:
 
 def describe(config, out: Path, resumed_at: int | None = None) -> str:
     """The opening line of a run: tasks, rule, labels, learner, seed, steps, output folder."""
+    from otshare.agents.registry import learner_of
+
     n = len(config.tasks)
-    sac = config.sac
-    if config.algo == "ppo":
-        learner, rule = "PPO (each task alone)", "no sharing"
+    learner = learner_of(config)
+    described = learner.describe(learner.hyper(config))
+    if not learner.shares:
+        rule = "no sharing"
     else:
-        learner = (f"SAC (n-step {sac.n_step}, buffer {sac.buffer_size}, batch {sac.batch_size}, "
-                   f"{sac.learning_starts} random steps first)")
         rule = f"sharing {config.sharing}"
         if config.sharing != "none":
             rule += f", {config.share_reward} rewards, partner {config.share_with}"
     tasks = ", ".join(short_task(t) for t in config.tasks)
     start = "" if resumed_at is None else f", resumed at agent step {resumed_at}"
-    return (f"otshare train: {n} task{'s' * (n > 1)} ({tasks}); {rule}; {learner}; seed "
+    return (f"otshare train: {n} task{'s' * (n > 1)} ({tasks}); {rule}; {described}; seed "
             f"{config.seed}; {config.total_steps} steps ({config.agent_steps} per task){start}; "
             f"writing to {out}")
 

@@ -6,7 +6,6 @@ Pure helpers over the files a run writes (``config.json``, ``metrics.csv``, ``sh
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from collections.abc import Sequence
@@ -17,6 +16,7 @@ import numpy as np
 
 from otshare.experiments import aggregate as agg
 from otshare.experiments.report.verdicts import Claim
+from otshare.train.run_dir import RunPaths, is_finished, read_rows
 
 REPORT_FILE = "report.md"
 FIG_DIR = "figures"
@@ -49,13 +49,6 @@ class Run:
         return tuple(self.config.get("tasks", ()))
 
 
-def _rows(path: Path) -> list[dict]:
-    if not path.is_file() or path.stat().st_size == 0:
-        return []
-    with path.open(newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
 def _f(v) -> float:
     try:
         return float(v)
@@ -64,23 +57,17 @@ def _f(v) -> float:
 
 
 def load_runs(root: Path) -> list[Run]:
-    """Every run directory under ``root`` (any depth), sorted by path.
-
-    A run counts as finished if it has ``done.json`` or its metrics reached the run's last step.
-    """
+    """Every run directory under ``root`` (any depth), sorted by path; finished as
+    :func:`otshare.train.run_dir.is_finished` says."""
     runs = []
-    for cfg_path in sorted(Path(root).rglob("config.json")):
-        d = cfg_path.parent
+    for cfg_path in sorted(Path(root).rglob(RunPaths(Path()).config.name)):
+        paths = RunPaths(cfg_path.parent)
         try:
             config = json.loads(cfg_path.read_text())
         except json.JSONDecodeError:
             continue
-        metrics = _rows(d / "metrics.csv")
-        n = max(len(config.get("tasks", ())), 1)
-        last_step = int(config.get("total_steps", 0)) // n
-        reached = {r.get("task_index") for r in metrics if _f(r.get("agent_step")) >= last_step}
-        finished = (d / "done.json").is_file() or (bool(metrics) and len(reached) >= n)
-        runs.append(Run(d, config, finished, metrics, _rows(d / "sharing.csv")))
+        runs.append(Run(paths.root, config, is_finished(paths.root), read_rows(paths.metrics),
+                        read_rows(paths.sharing)))
     return runs
 
 

@@ -1,0 +1,100 @@
+"""The learner registry: the one place that knows which learners exist and how the trainer drives
+each. Imports no JAX (the command line reads it).
+
+A learner is a module of pure functions on typed state (``otshare.agents.sac``,
+``otshare.agents.ppo``) plus one :class:`Learner` entry here. The trainer drives two kinds:
+
+``replay`` (off-policy; takes part in sharing)
+    trained in rounds (:mod:`otshare.train.round`): every task acts and stores into its replay
+    buffer, then self and share updates on batches drawn from the buffers. The module provides
+    ``init(key, spec, hp)``, ``act(state, obs, key, greedy)``, ``update_body(state, batch,
+    weight, key) -> (state, metrics)`` (unjitted, so the trainer can ``vmap`` and fuse it),
+    ``q_values(state, obs) -> (Q1, Q2)`` (for rules that need them, e.g. cds), ``Batch`` and
+    ``METRIC_NAMES``; its hyper-parameters carry the replay settings (``buffer_size``,
+    ``batch_size``, ``learning_starts``, ``update_frequency``, ``n_step``, ``gamma``).
+``rollout`` (on-policy; each task alone, no sharing)
+    trained task by task (:mod:`otshare.train.onpolicy`). The module provides ``init``, ``act``,
+    ``act_step(state, obs, key, t) -> (action, log_prob, value)``, ``Rollout`` and
+    ``update(state, rollout, key)``; its hyper-parameters carry ``num_steps``.
+
+Adding a learner: write its module in ``otshare/agents/``, its hyper-parameters as a frozen
+dataclass, add one entry to :data:`LEARNERS` and one field of that name to
+:class:`otshare.config.TrainConfig`. Nothing in ``train/``, ``experiments/``, the CLI or the
+reports names a learner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from collections.abc import Callable
+from types import ModuleType
+from typing import Any, Literal
+
+__all__ = ["LEARNERS", "Learner", "get_learner", "learner_of"]
+
+Kind = Literal["replay", "rollout"]
+
+
+def _describe_sac(hp) -> str:
+    return (f"SAC (n-step {hp.n_step}, buffer {hp.buffer_size}, batch {hp.batch_size}, "
+            f"{hp.learning_starts} random steps first)")
+
+
+def _describe_ppo(hp) -> str:
+    return "PPO (each task alone)"
+
+
+@dataclasses.dataclass(frozen=True)
+class Learner:
+    """One learner the trainer can drive.
+
+    Attributes
+    ----------
+    name : str
+        Its ``TrainConfig.algo`` value, and the ``TrainConfig`` field holding its
+        hyper-parameters.
+    module : str
+        The module of its pure functions.
+    kind : {"replay", "rollout"}
+        How the trainer drives it (module docstring); only replay learners share.
+    describe : callable
+        Its hyper-parameters -> the phrase of a run's opening line.
+    """
+
+    name: str
+    module: str
+    kind: Kind
+    describe: Callable[[Any], str]
+
+    @property
+    def shares(self) -> bool:
+        """Whether it takes part in sharing (replay learners do)."""
+        return self.kind == "replay"
+
+    def hyper(self, config) -> Any:
+        """Its hyper-parameters in a ``TrainConfig``."""
+        return getattr(config, self.name)
+
+    def load(self) -> ModuleType:
+        """Its module (imported on first use: it imports JAX)."""
+        return importlib.import_module(self.module)
+
+
+LEARNERS: dict[str, Learner] = {
+    "sac": Learner("sac", "otshare.agents.sac", "replay", _describe_sac),
+    "ppo": Learner("ppo", "otshare.agents.ppo", "rollout", _describe_ppo),
+}
+"""Every learner, by ``TrainConfig.algo``."""
+
+
+def get_learner(name: str) -> Learner:
+    """The learner called ``name``; ``ValueError`` naming the known ones."""
+    if name not in LEARNERS:
+        raise ValueError(f"unknown learner {name!r}; choose one of {', '.join(LEARNERS)}")
+    return LEARNERS[name]
+
+
+def learner_of(config) -> Learner:
+    """The learner of a ``TrainConfig``."""
+    return get_learner(config.algo)

@@ -1,0 +1,322 @@
+"""One round of thesis Algorithm 6 for replay learners, and the jitted steps it calls.
+
+A round (``n_step_interact = n_step_update_self = n_step_update_share = 1``, as the thesis's
+"update every env step") reads top to bottom in :func:`play_round`:
+
+1. **act and store**: every agent acts in its own environment; the transitions go into its own
+   replay buffer (:func:`act_and_store`);
+2. **self update**: every agent updates on a batch of its own buffer, weight 1;
+3. **rule**: for every agent (the *receiver*) and its partner task(s), the sharing rule weighs a
+   batch of the partner's buffer (the *shared* batch) from the receiver's *own* batch of step 2,
+   a second own batch (so that D_self can be measured), the partner's batch, and what else the
+   rule declares it needs (the receiver's Q-values, the task groups);
+4. **reward label**: the shared batch's rewards are kept, zeroed or relabelled (its own stage,
+   :mod:`otshare.sharing.labels`);
+5. **share update**: every receiver updates on the shared batch with the rule's weights;
+6. **window**: the self updates' metrics and the rule's decisions are added to the logging window.
+
+Steps 2-5 are :func:`update_round`. All agents' states are stacked along a leading task axis and
+updated by one jitted, ``vmap``-ed call; the batches are sampled on host from NumPy buffers and
+the rule runs there too (on CPU that is where the sliced distance is fastest, see
+``otshare.ot.kernels``). Where a second CPU or an accelerator is free, a measuring rule's round
+makes two calls instead, so that the distances are computed while XLA runs the self update
+(:func:`overlap_rule`); the updates, their order and their keys are the same.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+from types import ModuleType
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from otshare.sharing.labels import Relabel, label_shared, record_info
+from otshare.sharing.rules import RuleInputs, SharingRule
+from otshare.train.buffer import Transitions, add, sample, sample_field
+from otshare.train.tasks import agent_position, episode_success
+
+__all__ = ["ReplaySteps", "RoundContext", "act_and_store", "overlap_rule", "play_round",
+           "replay_steps", "stack", "update_round"]
+
+
+def stack(trees: list) -> Any:
+    """Stack pytrees along a new leading (task) axis."""
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+# --------------------------------------------------------------------------- jitted steps
+class ReplaySteps(NamedTuple):
+    """The jitted calls a round makes, built once per learner module (:func:`replay_steps`)."""
+
+    act_all: Any  # (states, obs, key, greedy) -> (actions, key)
+    self_step: Any  # (states, batch, key) -> (states, metrics, key)
+    share_step: Any  # (states, batch, share_batches, share_weights, key) -> (states, metrics, key)
+    share_only: Any  # (states, share_batches, share_weights, key) -> (states, key)
+    q_values: Any  # (states, own_obs, own_action, shared_obs, shared_action) -> (n, 1 + k, B)
+
+
+@functools.lru_cache(maxsize=None)
+def replay_steps(learner: ModuleType) -> ReplaySteps:
+    """The jitted steps of a replay learner's module (``act``, ``update_body``, ``q_values``)."""
+    vupdate = jax.vmap(learner.update_body)  # over tasks: states, batch, per-sample weight, key
+
+    @jax.jit
+    def act_all(states, obs: jax.Array, key: jax.Array, greedy: jax.Array):
+        key, sub = jax.random.split(key)
+        keys = jax.random.split(sub, obs.shape[0])
+        actions = jax.vmap(learner.act, in_axes=(0, 0, 0, None))(states, obs, keys, greedy)
+        return actions, key
+
+    def self_updates(states, batch, key):
+        key, sub = jax.random.split(key)
+        n, b = batch.action.shape
+        states, metrics = vupdate(states, batch, jnp.ones((n, b)), jax.random.split(sub, n))
+        return states, metrics, key
+
+    def share_updates(states, share_batches, share_weights, key):
+        """One share update per leading entry of ``share_batches`` (k, n, B, ...), with the
+        per-sample weights ``share_weights`` (k, n, B)."""
+
+        def one_share(carry, xs):
+            st, k = carry
+            sb, w = xs
+            k, sub = jax.random.split(k)
+            st, _ = vupdate(st, sb, w, jax.random.split(sub, sb.action.shape[0]))
+            return (st, k), None
+
+        (states, key), _ = jax.lax.scan(one_share, (states, key), (share_batches, share_weights))
+        return states, key
+
+    @jax.jit
+    def share_step(states, batch, share_batches, share_weights, key):
+        """Self update, then the share updates, in one call."""
+        states, metrics, key = self_updates(states, batch, key)
+        states, key = share_updates(states, share_batches, share_weights, key)
+        return states, metrics, key
+
+    @jax.jit
+    def q_values(states, own_obs, own_action, shared_obs, shared_action):
+        """Each task's online ``Q1(s, a)`` on its own batch and on the batches shared with it.
+
+        ``own_*`` have leading axes (n, B), ``shared_*`` (k, n, B); returns (n, 1 + k, B): entry
+        ``[i, 0]`` on task i's own batch, ``[i, 1 + s]`` on its s-th shared batch."""
+
+        def per_task(state, obs, action, s_obs, s_action):
+            all_obs = jnp.concatenate([obs[None], s_obs]).reshape((-1,) + obs.shape[1:])
+            all_action = jnp.concatenate([action[None], s_action]).reshape(-1)
+            q1, _ = learner.q_values(state, all_obs)
+            q = jnp.take_along_axis(q1, all_action[:, None], axis=-1)[:, 0]
+            return q.reshape(1 + s_obs.shape[0], -1)
+
+        return jax.vmap(per_task, in_axes=(0, 0, 0, 1, 1))(states, own_obs, own_action,
+                                                            shared_obs, shared_action)
+
+    return ReplaySteps(act_all, jax.jit(self_updates), share_step, jax.jit(share_updates),
+                       q_values)
+
+
+def overlap_rule() -> bool:
+    """Whether a round dispatches its self update before the sharing rule runs on the host.
+
+    JAX dispatches asynchronously, so the rule's NumPy work then overlaps XLA's self update,
+    and the share updates follow in a second call (same updates, same order, same keys as the
+    fused ``share_step``). That pays where the two can run at once: on an accelerator, or
+    when this process may use a second CPU. A process pinned to one CPU (a sweep worker) keeps
+    the one fused call: there the extra call cost 0.8 ms per 2-task round (benchmarks/NOTES.md).
+    """
+    if jax.default_backend() != "cpu":
+        return True
+    try:
+        return len(os.sched_getaffinity(0)) >= 2
+    except AttributeError:  # no affinity API (macOS)
+        return (os.cpu_count() or 1) >= 2
+
+
+# --------------------------------------------------------------------------- the round
+@dataclasses.dataclass(frozen=True)
+class RoundContext:
+    """What every round of a run uses and never changes: the learner, its replay settings, the
+    rule and what it is handed, the reward label."""
+
+    learner: ModuleType  # the replay learner's module
+    steps: ReplaySteps
+    hp: Any  # the learner's hyper-parameters (replay settings among them)
+    rule: SharingRule
+    groups: np.ndarray  # (n,) group id per task
+    share_reward: str
+    share_with: str
+    features: str  # the ot rule's features (SharingConfig.features)
+    relabel: Relabel | None
+    overlap: bool  # overlap_rule() of this process
+    n_actions: int
+
+    @property
+    def gamma(self) -> float | None:
+        """The discount a batch's rows carry (n-step returns), None for one-step targets."""
+        return self.hp.gamma if self.hp.n_step > 1 else None
+
+
+def play_round(state, ctx: RoundContext) -> None:
+    """One round (module docstring): act and store; then, once learning has started and on
+    update steps, the self, rule, label and share stages; the window's sums."""
+    act_and_store(state, ctx)
+    hp = ctx.hp
+    if state.agent_step >= hp.learning_starts and state.agent_step % hp.update_frequency == 0:
+        state.window.add_metrics(update_round(state, ctx))
+    state.window.steps += 1
+
+
+def to_batch(learner: ModuleType, t: Transitions, gamma: float | None = None):
+    """The learner's batch; with ``gamma`` (n-step returns) each sample's discount is
+    ``gamma ** steps`` of the m-step return its row holds."""
+    discount = None if gamma is None else np.power(np.float32(gamma), t.steps, dtype=np.float32)
+    return learner.Batch(t.obs, t.action, t.reward, t.next_obs, t.terminated, discount)
+
+
+def act_and_store(state, ctx: RoundContext) -> None:
+    """Step 1 of a round: every agent acts once in its own env; the transitions are stored."""
+    n, relabel = len(state.envs), ctx.relabel
+    if state.agent_step < ctx.hp.learning_starts:
+        actions = state.rng.integers(0, ctx.n_actions, size=n)
+    else:
+        acts, state.key = ctx.steps.act_all(state.learners, state.obs, state.key,
+                                            jnp.asarray(False))
+        actions = np.asarray(acts)
+    next_obs = np.empty_like(state.obs)  # stored: the true successor (terminal obs too)
+    current = np.empty_like(state.obs)  # acted on next: the reset obs after an episode end
+    reward = np.zeros(n, np.float32)
+    terminated = np.zeros(n, np.float32)
+    new_pos = np.empty_like(state.pos)
+    info_rec = np.zeros((n, state.buffers.data.info.shape[-1]), np.float32)
+    ended = np.zeros(n, bool)
+    for i, env in enumerate(state.envs):
+        o, r, term, trunc, info = env.step(int(actions[i]))
+        next_obs[i], current[i], reward[i], terminated[i] = o, o, r, float(term)
+        ended[i] = term or trunc
+        if relabel is not None:  # the step's own info, before a reset replaces it
+            info_rec[i] = record_info(info, relabel)
+        state.ep_return[i] += r
+        if term or trunc:
+            state.window.episode_returns[i].append(float(state.ep_return[i]))
+            state.window.episode_successes[i].append(episode_success(env, term, float(r), info))
+            state.ep_return[i] = 0.0
+            current[i], info = env.reset()
+        new_pos[i] = agent_position(info)
+    state.buffers = add(
+        state.buffers,
+        Transitions(state.obs, actions.astype(np.int32), reward, next_obs, terminated,
+                    state.pos, info_rec),
+        ended, ctx.hp.n_step, ctx.hp.gamma,
+    )
+    state.obs, state.pos = current, new_pos
+    state.agent_step += 1
+
+
+def update_round(state, ctx: RoundContext) -> dict:
+    """Steps 2-5 of a round: self updates, the rule's weights, the reward label, share updates;
+    returns the self updates' metrics (arrays over tasks).
+
+    The round draws the own batches and one batch of each partner's buffer, then makes either
+    one fused call (self then share updates) or, when the rule needs the learners after their
+    self update (``q_values``) or its features can be computed while XLA works
+    (:func:`overlap_rule`), the self update first and the share updates in a second call.
+    """
+    n, hp, steps = len(state.envs), ctx.hp, ctx.steps
+    tasks = np.arange(n)
+    partners = other_tasks(n, ctx.share_with, state.rng)
+    k = partners.shape[0]
+    drawn = sample(state.buffers, np.concatenate([tasks] + list(partners)), hp.batch_size,
+                   state.rng)
+    own = Transitions(*(f[:n] for f in drawn))
+    shared = Transitions(*(f[n:] for f in drawn))  # (k * n, B, ...): pair p = s * n + i
+    batch = to_batch(ctx.learner, own, ctx.gamma)
+    needs = ctx.rule.needs
+    split = bool(k) and ("q_values" in needs or ("features" in needs and ctx.overlap))
+    if split:  # dispatched: XLA runs the self update while the host goes on
+        state.learners, metrics, state.key = steps.self_step(state.learners, batch, state.key)
+    weights = np.zeros((k, n, hp.batch_size), np.float32)
+    receivers, others = np.tile(tasks, k), partners.reshape(-1)
+    if k:
+        inputs = rule_inputs(state, ctx, own, shared, receivers, others, k)
+        dec = ctx.rule(inputs, state.rng)  # all k * n pairs at once
+        w = np.asarray(dec.weight, np.float64)
+        per_pair = w if w.ndim == 1 else w.mean(axis=1)
+        weights[:] = np.broadcast_to(w[:, None] if w.ndim == 1 else w,
+                                     (k * n, hp.batch_size)).reshape(weights.shape)
+        for p in range(k * n):
+            state.window.add_share(int(receivers[p]), int(others[p]), float(per_pair[p]),
+                                   float(dec.d_self[p]), float(dec.d_share[p]))
+    if weights.any():
+        reward, terminated = label_shared(ctx.share_reward, shared.reward, shared.terminated,
+                                          shared.info, receivers, ctx.relabel)
+        labelled = shared._replace(reward=reward, terminated=terminated)
+        share_batches = to_batch(
+            ctx.learner, Transitions(*(f.reshape((k, n) + f.shape[1:]) for f in labelled)),
+            ctx.gamma)
+        if split:
+            state.learners, state.key = steps.share_only(state.learners, share_batches, weights,
+                                                         state.key)
+        else:
+            state.learners, metrics, state.key = steps.share_step(
+                state.learners, batch, share_batches, weights, state.key)
+    elif not split:
+        state.learners, metrics, state.key = steps.self_step(state.learners, batch, state.key)
+    return metrics
+
+
+def rule_inputs(state, ctx: RoundContext, own: Transitions, shared: Transitions,
+                receivers: np.ndarray, others: np.ndarray, k: int) -> RuleInputs:
+    """What the rule declared it needs, for all ``k * n`` (receiver, other) pairs: features of
+    the receiver's own batch, of a second own batch and of the shared batch; the receiver's
+    Q-values (after its self update) on its own and on the shared batch; the task groups."""
+    n, hp, needs = len(state.envs), ctx.hp, ctx.rule.needs
+    tasks = np.arange(n)
+    f_own = f_own2 = f_shared = np.zeros((k * n, 0, 0), np.float32)
+    if "features" in needs:
+        field = feature_field(ctx.features)
+        # the second own batch of D_self: only the measured field is gathered
+        f_own2 = features(sample_field(state.buffers, field, np.concatenate([tasks] * k),
+                                       hp.batch_size, state.rng), ctx.features)
+        f_own = features(getattr(own, field), ctx.features)
+        f_own = np.concatenate([f_own] * k) if k > 1 else f_own
+        f_shared = features(getattr(shared, field), ctx.features)
+    q_own = q_shared = None
+    if "q_values" in needs:  # the receivers' critics after this round's self update
+        shape = (k, n) + shared.obs.shape[1:]
+        q = np.asarray(ctx.steps.q_values(state.learners, own.obs, own.action,
+                                          shared.obs.reshape(shape),
+                                          shared.action.reshape(k, n, -1)))
+        q_own = np.tile(q[:, 0], (k, 1))
+        q_shared = q[:, 1:].transpose(1, 0, 2).reshape(k * n, -1)
+    return RuleInputs(receivers, others, f_own, f_own2, f_shared, q_own, q_shared, ctx.groups)
+
+
+def other_tasks(n: int, mode: str, rng: np.random.Generator) -> np.ndarray:
+    """Share partners, shape (k, n): entry [s, i] is the task whose batch agent i learns from."""
+    if n == 1:
+        return np.zeros((0, 1), int)
+    if mode == "all":
+        return np.stack([(np.arange(n) + s) % n for s in range(1, n)])
+    offset = rng.integers(1, n, size=n)  # uniform over the other n - 1 tasks
+    return ((np.arange(n) + offset) % n)[None]
+
+
+def feature_field(kind: str) -> str:
+    """The stored field the sharing distance is taken on (``features`` of ``SharingConfig``)."""
+    return "position" if kind == "position" else "obs"
+
+
+def features(values: np.ndarray, kind: str) -> np.ndarray:
+    """(tasks, B, F) float32 features from a sampled ``feature_field(kind)`` array."""
+    if kind == "position":
+        if np.isnan(values).any():
+            raise ValueError(
+                "features=position needs tasks that report info['agent_pos']; use features=obs"
+            )
+        return values
+    return values.reshape(values.shape[0], values.shape[1], -1).astype(np.float32)

@@ -1,0 +1,258 @@
+"""The run folder: every file name of a run, its record files' schema, the checkpoint, and the one
+definition of a finished run.
+
+Everything that reads or writes a run folder (the trainer, the sweep runner, ``otshare report``,
+:func:`otshare.train.load_policy`) goes through this module; no other module spells a file name.
+
+Layout of a run folder::
+
+    config.json          the resolved TrainConfig (otshare.config.save_config)
+    manifest.json        versions, seed, machine, command line, start time
+    metrics.csv          one row per task per evaluation (METRICS_COLUMNS, then the learner's
+                         metric names, then TIMING_COLUMNS)
+    sharing.csv          one row per (receiver, other task) pair per evaluation (SHARE_COLUMNS)
+    checkpoint.pkl       the whole run state at the last evaluation (replay learners)
+    learner_task<i>.pkl  the trained state of task i (rollout learners; ppo_task<i>.pkl before)
+    learning_curve.png   the figure, written when the run ends
+    tensorboard/         TensorBoard events (--tensorboard)
+    done.json            written last: the run is finished (see :func:`is_finished`)
+    log.txt              stdout and stderr of a run started by the sweep runner
+
+A run is *finished* when ``done.json`` exists, and only then. The trainer writes it as the last
+step of a run, after the figure, so a run killed after its last checkpoint but before its end
+is unfinished, and ``otshare train --resume`` finishes it. The sweep runner adds its own fields
+(name, wall time of the invocation, post-processing done) to the same file.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import pickle
+import time
+from pathlib import Path
+from typing import Any, NamedTuple
+
+__all__ = ["CHECKPOINT_VERSION", "METRICS_COLUMNS", "ROLLOUT_COLUMNS", "SHARE_COLUMNS",
+           "TIMING_COLUMNS", "RunPaths", "is_finished", "load_checkpoint", "mark_finished",
+           "read_done", "read_rows", "read_run_config", "RunStatus", "run_status", "save_checkpoint", "save_pickle",
+           "write_rows"]
+
+CHECKPOINT_VERSION = 3  # 2: buffers hold each step's relabel info; 3: the window's PairSums
+
+METRICS_COLUMNS: tuple[str, ...] = (
+    "task", "task_index", "agent_step", "total_step", "eval_return", "eval_success",
+    "share_weight", "d_self", "d_share", "train_return", "train_success", "train_episodes")
+"""The first columns of ``metrics.csv`` of a replay learner's run; the learner's own metrics
+(``METRIC_NAMES`` of its module, means over the window's self updates) and
+:data:`TIMING_COLUMNS` follow."""
+TIMING_COLUMNS: tuple[str, ...] = ("env_steps_per_s", "wall_time_s")
+"""The last columns of ``metrics.csv``: the only values that differ between two equal runs."""
+ROLLOUT_COLUMNS: tuple[str, ...] = (
+    "task", "task_index", "agent_step", "total_step", "eval_return", "eval_success",
+    "share_weight", "train_return", "wall_time_s")
+"""``metrics.csv`` of a rollout learner's run (each task alone): one row per task at its end."""
+SHARE_COLUMNS: tuple[str, ...] = (
+    "total_step", "agent_step", "task", "other", "share_weight", "d_self", "d_share", "updates")
+"""``sharing.csv``: per evaluation window and (receiver ``task``, ``other`` task) pair, the mean
+weight and distances of the window's share updates from ``other`` to ``task``."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RunPaths:
+    """Files of a run folder."""
+
+    root: Path
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "root", Path(self.root))
+
+    @property
+    def config(self) -> Path:
+        return self.root / "config.json"
+
+    @property
+    def manifest(self) -> Path:
+        return self.root / "manifest.json"
+
+    @property
+    def metrics(self) -> Path:
+        return self.root / "metrics.csv"
+
+    @property
+    def sharing(self) -> Path:
+        return self.root / "sharing.csv"
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.root / "checkpoint.pkl"
+
+    @property
+    def curve(self) -> Path:
+        """The learning-curve figure, written when the run ends."""
+        return self.root / "learning_curve.png"
+
+    @property
+    def tensorboard(self) -> Path:
+        """TensorBoard event files (``--tensorboard``)."""
+        return self.root / "tensorboard"
+
+    @property
+    def done(self) -> Path:
+        """Written last: the run is finished."""
+        return self.root / "done.json"
+
+    @property
+    def log(self) -> Path:
+        """stdout and stderr of a run the sweep runner started."""
+        return self.root / "log.txt"
+
+    def learner_state(self, task_index: int) -> Path:
+        """The trained state of one task of a rollout learner's run (each task alone)."""
+        new = self.root / f"learner_task{task_index}.pkl"
+        old = self.root / f"ppo_task{task_index}.pkl"  # the name before 0.2
+        return old if old.is_file() and not new.is_file() else new
+
+    def started(self) -> bool:
+        """Whether a run was started here (its config and a checkpoint or metrics)."""
+        return self.config.is_file() and (self.checkpoint.exists() or self.metrics.exists())
+
+
+# --------------------------------------------------------------------------- record files
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a record file (``metrics.csv``, ``sharing.csv``) as dicts of strings; [] if
+    the file is missing or empty."""
+    path = Path(path)
+    if not path.is_file() or path.stat().st_size == 0:
+        return []
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def write_rows(path: Path, rows: list[dict], mode: str) -> None:
+    """Append (``mode="a"``) or rewrite (``"w"``) ``rows``, flushed and fsynced, so that a killed
+    run loses nothing already written. The header is written when the file starts."""
+    if not rows:
+        if mode == "w":
+            path.write_text("")
+        return
+    new = mode == "w" or not path.exists() or path.stat().st_size == 0
+    with path.open(mode, newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        if new:
+            writer.writeheader()
+        writer.writerows(rows)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def read_run_config(paths: RunPaths):
+    """The config of a run folder; ``ValueError`` / ``FileNotFoundError`` naming the file."""
+    from otshare.config import config_from_dict
+
+    if not paths.config.is_file():
+        raise FileNotFoundError(
+            f"{paths.root} is not a run directory (no config.json); give the --out of an earlier run"
+        )
+    try:
+        data = json.loads(paths.config.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{paths.config} is damaged ({err}); it is the run's saved config, "
+                         "so the run cannot be continued: train again into another --out") from None
+    return config_from_dict(data, str(paths.config))
+
+
+# --------------------------------------------------------------------------- finished
+def is_finished(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a finished run: its ``done.json`` exists (module docstring)."""
+    return RunPaths(Path(run_dir)).done.is_file()
+
+
+class RunStatus(NamedTuple):
+    """How far the run in a folder got: ``agent_step`` of ``total`` (per agent), and whether it
+    is finished (:func:`is_finished`; a run can reach its last step and not be finished yet, if
+    it was killed before its end)."""
+
+    agent_step: int
+    total: int
+    finished: bool
+
+
+def run_status(run_dir: Path) -> RunStatus:
+    """The progress of the run in ``run_dir`` as its ``config.json``, ``metrics.csv`` and
+    ``done.json`` tell (a resume starts from the last checkpoint, written with the last rows)."""
+    from otshare.agents.registry import learner_of
+
+    paths = RunPaths(Path(run_dir))
+    config = read_run_config(paths)
+    rows = read_rows(paths.metrics)
+    if learner_of(config).kind == "rollout":  # one row per task, at its end
+        step = config.agent_steps if len({r.get("task_index") for r in rows}) >= len(
+            config.tasks) else 0
+    else:
+        step = max((int(float(r["agent_step"])) for r in rows if r.get("agent_step")), default=0)
+    return RunStatus(step, config.agent_steps, is_finished(paths.root))
+
+
+def read_done(run_dir: Path) -> dict:
+    """The fields of ``done.json`` ({} if missing or unreadable)."""
+    try:
+        data = json.loads(RunPaths(Path(run_dir)).done.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def mark_finished(paths: RunPaths, **fields: Any) -> None:
+    """Write (or add ``fields`` to) ``done.json``; the first write records when."""
+    data = read_done(paths.root)
+    data.setdefault("finished", time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+    data.update(fields)
+    tmp = paths.done.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, paths.done)
+
+
+# --------------------------------------------------------------------------- checkpoint
+def save_pickle(path: Path, obj: Any) -> None:
+    """Pickle ``obj`` to ``path`` atomically (temporary file, fsync, rename)."""
+    tmp = path.with_suffix(".tmp")
+    with tmp.open("wb") as fh:
+        pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def save_checkpoint(paths: RunPaths, payload: dict) -> None:
+    """Write the run state ``payload`` (plain, host-side values) as the run's checkpoint.
+
+    Environments that cannot be pickled (a user's task) are stored as None: resume then makes
+    them anew (docs/train.md)."""
+    payload = dict(payload, version=CHECKPOINT_VERSION)
+    try:
+        pickle.dumps(payload["envs"], protocol=pickle.HIGHEST_PROTOCOL)
+    except (TypeError, pickle.PicklingError, AttributeError):
+        payload["envs"] = None
+    save_pickle(paths.checkpoint, payload)
+
+
+def load_checkpoint(paths: RunPaths) -> dict:
+    """The payload :func:`save_checkpoint` wrote; ``ValueError`` saying what to do if it is
+    damaged or from another version."""
+    try:
+        with paths.checkpoint.open("rb") as fh:
+            payload = pickle.load(fh)
+    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError,
+            ValueError, TypeError, OSError) as err:
+        raise ValueError(
+            f"{paths.checkpoint} is damaged ({type(err).__name__}: {err}); metrics.csv keeps "
+            "every row written so far. To go on, delete checkpoint.pkl and run --resume again "
+            f"(it restarts {paths.root} from the start and rewrites metrics.csv), or keep this "
+            "folder and train into another --out") from None
+    if not isinstance(payload, dict) or payload.pop("version", None) != CHECKPOINT_VERSION:
+        raise ValueError(f"{paths.checkpoint} was written by another otshare version; train "
+                         "into another --out (or delete checkpoint.pkl to restart this run)")
+    return payload

@@ -1,0 +1,109 @@
+"""The state of a replay learner's run: everything a checkpoint holds, how it starts, and how it is
+written to and read from the run folder's checkpoint."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from otshare.agents.networks import spec_from_spaces
+from otshare.agents.registry import learner_of
+from otshare.seeds import env_seed, restart_seed
+from otshare.sharing.labels import Relabel
+from otshare.train import run_dir
+from otshare.train.buffer import ReplayBuffers, init_buffers
+from otshare.train.round import stack
+from otshare.train.tasks import agent_position, check_spaces, make_task_env
+from otshare.train.window import Window, new_window
+
+__all__ = ["RunState", "init_state", "load_state", "save_state"]
+
+
+@dataclasses.dataclass
+class RunState:
+    """Everything a checkpoint holds."""
+
+    agent_step: int
+    learners: Any
+    buffers: ReplayBuffers
+    rng: np.random.Generator
+    key: Any
+    envs: list
+    obs: np.ndarray
+    pos: np.ndarray
+    ep_return: np.ndarray
+    window: Window
+    rows: list
+    share_rows: list
+    elapsed: float
+
+
+def init_state(config, relabel: Relabel | None) -> tuple[RunState, list[str]]:
+    """A run's state at step 0: the learners initialised, empty buffers, the envs reset (seeds:
+    :mod:`otshare.seeds`); and the tasks' labels. ``ValueError`` if the tasks' spaces differ."""
+    learner = learner_of(config)
+    module, hp = learner.load(), learner.hyper(config)
+    specs = config.task_specs
+    labels = [s.label for s in specs]
+    envs = [make_task_env(s) for s in specs]
+    obs_space, act_space = check_spaces(envs, labels)
+    spec = spec_from_spaces(obs_space, act_space)
+    n = len(envs)
+    rng = np.random.default_rng(config.seed)
+    key = jax.random.PRNGKey(config.seed)
+    key, *init_keys = jax.random.split(key, n + 1)
+    learners = stack([module.init(k, spec, hp) for k in init_keys])
+    buffers = init_buffers(n, hp.buffer_size, obs_space.shape, obs_space.dtype,
+                           info_width=relabel.width if relabel else 0)
+    obs, pos = [], []
+    for i, env in enumerate(envs):
+        o, info = env.reset(seed=env_seed(config.seed, i))
+        env.action_space.seed(env_seed(config.seed, i))
+        obs.append(o)
+        pos.append(agent_position(info))
+    state = RunState(
+        agent_step=0,
+        learners=learners,
+        buffers=buffers,
+        rng=rng,
+        key=key,
+        envs=envs,
+        obs=np.stack(obs),
+        pos=np.stack(pos),
+        ep_return=np.zeros(n),
+        window=new_window(n),
+        rows=[],
+        share_rows=[],
+        elapsed=0.0,
+    )
+    return state, labels
+
+
+def save_state(paths: run_dir.RunPaths, state: RunState) -> None:
+    """Write ``state`` as the run's checkpoint (host copies of the device arrays)."""
+    payload = dict(vars(state))
+    payload["learners"] = jax.device_get(state.learners)
+    payload["key"] = np.asarray(jax.device_get(state.key))
+    run_dir.save_checkpoint(paths, payload)
+
+
+def load_state(paths: run_dir.RunPaths, config) -> RunState:
+    """The state of the run's checkpoint, with a fresh logging window. Environments that could
+    not be pickled are made anew and reset with :func:`otshare.seeds.restart_seed`."""
+    payload = run_dir.load_checkpoint(paths)
+    payload["learners"] = jax.tree.map(jnp.asarray, payload["learners"])
+    payload["key"] = jnp.asarray(payload["key"])
+    state = RunState(**payload)
+    if state.envs is None:  # not picklable when saved: fresh envs, reset with a derived seed
+        state.envs = [make_task_env(s) for s in config.task_specs]
+        for i, env in enumerate(state.envs):
+            o, info = env.reset(seed=restart_seed(config.seed, i, state.agent_step))
+            state.obs[i], state.pos[i] = o, agent_position(info)
+        state.ep_return[:] = 0
+    state.window = Window(len(state.envs), started=time.perf_counter())
+    return state
