@@ -15,6 +15,7 @@ def test_groups_by_index_and_by_label_and_the_rest_alone():
 
 @pytest.mark.parametrize("groups, match", [
     (("0+9",), "tasks 0..3 only"),
+    (("0+4",), "names task 4, but the run has tasks 0..3 only"),  # one past the last index
     (("0+E-v0",), "'E-v0', which is not in --tasks"),
     (("0+1", "1+2"), "in two groups"),
     (("+",), "is empty"),
@@ -39,3 +40,7 @@ def test_oracle_needs_groups_and_labels_are_checked():
     with pytest.raises(ValueError, match="not in --tasks"):
         TrainConfig(groups=("0+OTShare/Nope-v0",))
 
+
+
+def test_the_last_index_is_a_task():
+    assert parse_groups(("0+3",), TASKS) == (0, 1, 2, 0)

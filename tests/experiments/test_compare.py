@@ -88,6 +88,9 @@ def test_compare_again_skips_finished_runs(tiny_compare):
       "MiniGrid-Empty-Random-5x5-v0"], "'MiniGrid-Empty-5x5-v0' has no reward function"),
     (["--suite", "nope"], "unknown suite 'nope'"),
     (["--sharing", "ot"], "use --rules"),
+    (["--sharing=ot"], "compare sets --sharing per run"),  # the = form too
+    (["--share-reward=zero"], "compare sets --share-reward per run"),
+    (["--seed=1"], "compare sets --seed per run"),
     (["--seeds", "0"], "--seeds must be"),
 ])
 def test_bad_compare_input_is_one_line_and_writes_nothing(args, message, tmp_path):
@@ -110,6 +113,20 @@ def test_arms():
     assert [a.name for a in parse_arms("none,full,ot", "source,zero")] == [
         "none", "full", "full+zero", "ot", "ot+zero"]
     assert parse_arms("ot+relabel") == (Arm("ot", "relabel"),)
+
+
+def test_every_arm_and_seed_has_its_own_run_folder(tmp_path):
+    from otshare.experiments.compare import compare_specs
+
+    specs = compare_specs(TrainConfig(), parse_arms("none,ot,ot+relabel"), [0, 1], tmp_path,
+                          "quick-")
+    assert [s.name for s in specs] == ["quick-none-s0", "quick-none-s1", "quick-ot-s0",
+                                       "quick-ot-s1", "quick-ot+relabel-s0",
+                                       "quick-ot+relabel-s1"]
+    assert len({s.run_dir for s in specs}) == 6
+    assert all(s.run_dir == tmp_path / "runs" / s.name for s in specs)
+    assert [(s.config.sharing, s.config.share_reward, s.config.seed) for s in specs][2:] == [
+        ("ot", "source", 0), ("ot", "source", 1), ("ot", "relabel", 0), ("ot", "relabel", 1)]
 
 
 # --------------------------------------------------------------------------- beyond claims

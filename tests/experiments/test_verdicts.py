@@ -112,3 +112,20 @@ def test_above():
     assert above(CI(0.7, 0.6, 0.8), 0.5) == "reproduced"
     assert above(CI(0.3, 0.2, 0.4), 0.5) == "not reproduced"
     assert above(CI(0.5, 0.4, 0.6), 0.5) == "inconclusive"
+
+
+@pytest.mark.parametrize(
+    "ci, verdict",
+    [
+        (CI(0.3, 0.1, 0.5), "A > B"),
+        (CI(-0.3, -0.5, -0.1), "B > A"),
+        (CI(0.0, -0.1, 0.1), "inconclusive"),      # undecided either way
+        (CI(0.05, -0.01, 0.1), "inconclusive"),    # A may be better, B is not beyond the margin
+        (CI(-0.05, -0.1, 0.01), "inconclusive"),   # the reverse
+        (CI(0.0, -0.01, 0.015), f"no difference beyond {MARGIN}"),
+    ],
+)
+def test_pair_verdict_reads_the_interval_in_both_directions(ci, verdict):
+    from otshare.experiments.report.compare import pair_verdict
+
+    assert pair_verdict(ci, "A", "B") == verdict

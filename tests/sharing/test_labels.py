@@ -105,7 +105,8 @@ def test_a_turn_on_another_rooms_goal_is_not_its_goal_step():
 
 
 @pytest.mark.parametrize("task", ["OTShare/Room-Left-v0", "OTShare/EmptyRoom-BottomRight-v0",
-                                  "OTShare/MultiColorRoom-v0:n_goals=3,target_color=blue"])
+                                  "OTShare/MultiColorRoom-v0:n_goals=3,target_color=blue",
+                                  "OTShare/MultiColorRoom-v0:n_goals=2,size=6,max_steps=60"])
 def test_a_rooms_reward_function_gives_its_own_rewards_back(task):
     env = _room(task)
     keys = env.get_wrapper_attr("relabel_keys")
@@ -136,3 +137,24 @@ def test_relabel_needs_a_reward_function_and_common_fields():
     assert spec.width == 5  # agent_pos (2), step_count, goal_color, moved
     with pytest.raises(ValueError, match="does not hold"):
         relabel_spec([room], ["a"], [{"agent_pos": (1, 1)}])
+
+
+def test_relabel_refuses_the_same_keys_with_different_sizes():
+    # the buffer stores every task's record in one layout: a task whose agent_pos has 3 numbers
+    # cannot be unpacked with another's of 2
+    room = _room("OTShare/Room-Left-v0")
+    info = room.reset(seed=0)[1]
+    wide = {**info, "agent_pos": (1, 2, 3)}
+    with pytest.raises(ValueError, match="record different relabel fields"):
+        relabel_spec([room, room], ["a", "b"], [info, wide])
+
+
+def test_multicolor_relabel_uses_the_rooms_own_horizon():
+    # MiniGrid's reward 1 - 0.9 * step_count / max_steps with this room's max_steps (50), not
+    # the default horizon (200)
+    red = _room("OTShare/MultiColorRoom-v0:n_goals=2,target_color=red,max_steps=50")
+    info = {"agent_pos": np.array([[2, 3], [2, 3]]), "step_count": np.array([20, 45]),
+            "goal_color": np.array([COLOR_TO_IDX["red"]] * 2), "moved": np.array([1, 1])}
+    r, d = _reward_for(red)(info)
+    np.testing.assert_allclose(r, [1 - 0.9 * 20 / 50, 1 - 0.9 * 45 / 50], rtol=1e-6)
+    np.testing.assert_array_equal(d, [1, 1])

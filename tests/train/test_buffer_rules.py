@@ -147,3 +147,43 @@ def test_every_filled_slot_is_drawn(filled):
     field = np.concatenate([sample_field(buf, "action", np.array([1]), 64, rng).ravel()
                             for _ in range(20)])
     assert set(field.tolist()) == set(range(max(0, filled - capacity), filled))
+
+
+def _translated(k=2, b=64, f=5, seed=11):
+    """Anchor batches X, and X moved by t and by 2t: along any direction the 1-D distance of a
+    translation is |theta . t| exactly, so D(X, X + 2t) = 2 D(X, X + t) for every distance."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(k, b, f)).astype(np.float32)
+    t = np.zeros(f, np.float32)
+    t[1] = 0.5
+    return x, x + t, x + 2 * t, float(np.linalg.norm(t))
+
+
+@pytest.mark.parametrize("max_weight, want", [(3.0, 2.0), (1.5, 1.5), (1.0, 1.0)])
+def test_ot_weight_is_clipped_at_the_configured_max_weight(max_weight, want):
+    # D_self = D(X, X + 2t) is twice D_share = D(X, X + t): the weight is 2, up to max_weight
+    anchor, near, far, _ = _translated()
+    dec = make_rule("ot", SharingConfig(max_weight=max_weight))(
+        rule_inputs(anchor, far, near), np.random.default_rng(0))
+    np.testing.assert_allclose(dec.d_self / dec.d_share, 2.0, rtol=1e-4)
+    np.testing.assert_allclose(dec.weight, want, rtol=1e-4)
+
+
+def test_max_sliced_rule_measures_d_share_on_the_other_tasks_batch():
+    # D_self on (anchor, positive), D_share on (anchor, negative), each the kernel with the seed
+    # the rule draws for its pair from the round's generator
+    from otshare.ot import max_sliced_wasserstein
+
+    anchor, near, far, norm = _translated()
+    config = SharingConfig(distance="max_sliced", n_projections=8)
+    dec = make_rule("ot", config)(rule_inputs(anchor, near, far), np.random.default_rng(5))
+    rng = np.random.default_rng(5)
+    for i in range(len(anchor)):
+        kw = dict(n_candidates=8, n_iter=20, seed=int(rng.integers(2**31)))
+        assert dec.d_self[i] == pytest.approx(max_sliced_wasserstein(anchor[i], near[i], **kw))
+        assert dec.d_share[i] == pytest.approx(max_sliced_wasserstein(anchor[i], far[i], **kw))
+        # the max over directions of |theta . t| is |t| (2|t| for the far batch), from below
+        assert 0.9 * norm <= dec.d_self[i] <= norm * (1 + 1e-5)
+        assert 1.8 * norm <= dec.d_share[i] <= 2 * norm * (1 + 1e-5)
+    np.testing.assert_allclose(dec.weight, dec.d_self / dec.d_share)
+    assert (dec.weight < 0.6).all()  # the farther partner gets about half the weight

@@ -46,9 +46,10 @@ def _run(config: TrainConfig, out) -> list:
 class StubRule:
     """A rule of known weights (per pair, or per sample if 2-D) that records what it was given."""
 
-    def __init__(self, weights, measures=True, needs=None):
+    def __init__(self, weights, measures=True, needs=None, d_self=None, d_share=None):
         self.weights = np.asarray(weights, np.float64)
         self.needs = frozenset({"features"} if measures else ()) if needs is None else needs
+        self.d = (d_self, d_share)  # per pair, NaN if not given
         self.calls = []
         self.inputs = []
 
@@ -58,15 +59,17 @@ class StubRule:
         self.inputs.append(inputs)
         k = len(inputs.receiver)
         w = self.weights if self.weights.ndim == 2 else np.resize(self.weights, k)
-        return ShareDecision(w, np.full(k, np.nan), np.full(k, np.nan))
+        d = [np.full(k, np.nan) if x is None else np.resize(np.asarray(x, np.float64), k)
+             for x in self.d]
+        return ShareDecision(w, *d)
 
 
 @pytest.fixture
 def stub(monkeypatch):
     holder = {}
 
-    def install(weights, measures=True, needs=None):
-        rule = StubRule(weights, measures, needs)
+    def install(weights, measures=True, needs=None, d_self=None, d_share=None):
+        rule = StubRule(weights, measures, needs, d_self, d_share)
         monkeypatch.setitem(sharing_rules.RULES, "stub", lambda config: rule)
         holder["rule"] = rule
         return rule
@@ -318,11 +321,16 @@ def test_per_sample_weights_reach_the_share_update(stub, tmp_path):
     assert logged == {tasks(2)[0]: pytest.approx(0.5), tasks(2)[1]: pytest.approx(1.5 / B)}
 
 
-def test_q_values_are_the_receivers_critic_after_its_self_update(stub, tmp_path):
-    rule = stub([1.0, 1.0], needs=frozenset({"q_values"}))
-    before, after = _run(_config(2), tmp_path / "run")
+@pytest.mark.parametrize("n, share_with", [(2, "random"), (3, "all")])
+def test_q_values_are_the_receivers_critic_after_its_self_update(n, share_with, stub, tmp_path):
+    # with --share-with all there are (n - 1) * n pairs, p = s * n + i: the s-th partner of
+    # receiver i; every pair's Q must be its own receiver's critic on its own partner's batch
+    rule = stub([1.0] * n, needs=frozenset({"q_values"}))
+    before, after = _run(_config(n, share_with=share_with), tmp_path / "run")
     (inputs,) = rule.inputs
-    assert inputs.anchor.shape == (2, 0, 0)  # features are not computed for this rule
+    k = n - 1 if share_with == "all" else 1
+    assert inputs.anchor.shape == (k * n, 0, 0)  # features are not computed for this rule
+    assert len({(int(i), int(j)) for i, j in zip(inputs.receiver, inputs.other)}) == k * n
     for p, (i, j) in enumerate(zip(inputs.receiver, inputs.other)):
         state = _one_task(before.learners, i)
         state, _ = sac.update(state, _batch_of(after.buffers, i), np.ones(B, np.float32),
@@ -344,3 +352,86 @@ def test_oracle_rule_shares_within_declared_groups_only(tmp_path):
         for j in range(4):
             if i != j:
                 assert weights[(t[i], t[j])] == (1.0 if i % 2 == j % 2 else 0.0)
+
+
+def test_per_sample_weights_reach_the_share_update_on_distinct_samples(stub, tmp_path,
+                                                                      monkeypatch):
+    # a buffer of 6 distinct transitions per task: the share update must weigh each sample of
+    # the partner's batch by its own weight (a cds mask), not by the pair's mean weight
+    w = np.zeros((2, B))
+    w[0, ::2], w[1, :3] = 1.0, 0.5
+    stub(w, measures=False)
+    seen = []
+    fused = loop._share_step
+
+    def spy(states, batch, shared, weights, key):
+        seen.append((jax.device_get(batch), jax.device_get(shared), np.array(weights)))
+        return fused(states, batch, shared, weights, key)
+
+    monkeypatch.setattr(loop, "_share_step", spy)
+    config = _config(2)
+    config = dataclasses.replace(config, sac=dataclasses.replace(config.sac, buffer_size=64))
+    before, after = _run(config, tmp_path / "run")
+    (batch, shared, weights), = seen
+    np.testing.assert_array_equal(weights, w[None].astype(np.float32))  # (k, n, B) as given
+    for i in range(2):
+        own = jax.tree.map(lambda x: x[i], batch)
+        other = jax.tree.map(lambda x: x[0, i], shared)
+        assert len({tuple(o) for o in np.asarray(other.obs)}) > 1  # samples that differ
+        state = _one_task(before.learners, i)
+        state, _ = sac.update(state, own, np.ones(B, np.float32), jax.random.key(0))
+        want, _ = sac.update(state, other, w[i].astype(np.float32), jax.random.key(0))
+        _assert_same_state(_one_task(after.learners, i), want)
+        mean_weighted, _ = sac.update(state, other, np.full(B, w[i].mean(), np.float32),
+                                      jax.random.key(0))
+        assert _differs(want, mean_weighted)  # the check tells the two apart
+
+
+def test_metrics_rows_average_the_share_decisions_of_their_receiver(stub, tmp_path):
+    # --share-with all on 3 tasks: pair p = s * 3 + i is receiver i's s-th partner; a task's
+    # row in metrics.csv averages its own pairs (as receiver), not the pairs it was shared from
+    weights = np.array([[0.2, 0.5, 0.9], [0.7, 0.3, 0.6]])
+    stub(weights.ravel(), d_self=2 * weights.ravel() + 1, d_share=10 * weights.ravel())
+    _, after = _run(_config(3, share_with="all"), tmp_path / "run")
+    rows = {r["task_index"]: r for r in after.rows if r["agent_step"] == L}
+    for i, want in enumerate([(0.2 + 0.7) / 2, (0.5 + 0.3) / 2, (0.9 + 0.6) / 2]):
+        assert rows[i]["share_weight"] == pytest.approx(want)
+        assert rows[i]["d_self"] == pytest.approx(2 * want + 1)
+        assert rows[i]["d_share"] == pytest.approx(10 * want)
+
+
+def test_each_evaluation_episode_resets_with_its_own_seed(tmp_path, monkeypatch):
+    # evaluate's contract: episode e of task i resets with 10**6 * (seed + 1) + 1000 * i + e
+    import gymnasium as gym
+
+    resets = []
+
+    class Logged(gym.Wrapper):
+        def reset(self, *, seed=None, options=None):
+            resets.append((int(self.unwrapped.marker), seed))
+            return super().reset(seed=seed, options=options)
+
+    config = _config(2, sharing="none")
+    before, _ = _run(config, tmp_path / "run")
+    make = loop.make_task_env
+    monkeypatch.setattr(loop, "make_task_env", lambda spec: Logged(make(spec)))
+    loop.evaluate(before.learners, config, episodes=3)
+    assert sorted(resets) == sorted((i, 10**6 * 4 + 1000 * i + e)
+                                    for i in range(2) for e in range(3))
+
+
+def test_the_trainer_builds_its_rule_with_the_run_s_ot_options(tmp_path, monkeypatch):
+    # --ot.max-weight must reach the rule the trainer uses: on batches X, X + 2t (positive) and
+    # X + t (negative) the ot weight is D_self / D_share = 2 when max_weight allows it
+    built = []
+    make = loop.make_rule
+    monkeypatch.setattr(loop, "make_rule",
+                        lambda *a, **kw: built.append(make(*a, **kw)) or built[-1])
+    config = dataclasses.replace(_config(2, sharing="ot"),
+                                 ot=sharing_rules.SharingConfig(max_weight=3.0))
+    _run(config, tmp_path / "run")
+    (rule,) = built
+    x = np.random.default_rng(0).normal(size=(2, 32, 4)).astype(np.float32)
+    t = np.array([0.0, 0.3, 0.0, 0.0], np.float32)
+    dec = rule(sharing_rules.rule_inputs(x, x + 2 * t, x + t), np.random.default_rng(1))
+    np.testing.assert_allclose(dec.weight, 2.0, rtol=1e-4)

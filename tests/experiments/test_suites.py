@@ -1,0 +1,28 @@
+"""The built-in suites of `otshare compare --suite`: their tasks and declared groups."""
+
+import pytest
+
+from otshare.config import TrainConfig, parse_task
+from otshare.experiments.suites import SUITES, get_suite
+
+
+def test_families_groups_are_the_two_families():
+    # tasks 0, 1: green-goal corner rooms (7x7, 8x8); tasks 2, 3: red-target colour rooms
+    suite = get_suite("families")
+    assert TrainConfig(tasks=suite.tasks, groups=suite.groups).group_ids == (0, 0, 1, 1)
+    specs = [parse_task(t) for t in suite.tasks]
+    for group in ((0, 1), (2, 3)):
+        # within a family one task, up to the room's size
+        assert len({specs[i].env_id for i in group}) == 1
+        assert len({tuple(kv for kv in specs[i].kwargs if kv[0] != "size")
+                     for i in group}) == 1
+        assert len({dict(specs[i].kwargs).get("size") for i in group}) == 2
+    assert specs[0].env_id != specs[2].env_id  # across families the tasks differ
+
+
+@pytest.mark.parametrize("name", sorted(SUITES))
+def test_every_suite_declares_valid_groups(name):
+    suite = get_suite(name)
+    ids = TrainConfig(tasks=suite.tasks, groups=suite.groups).group_ids
+    assert len(ids) == len(suite.tasks)
+    assert suite.total_steps == suite.steps_per_task * len(suite.tasks)
