@@ -184,7 +184,7 @@ def test_rule_overlapped_with_the_self_update_gives_the_same_run(overlap, tiny_r
     # makes the share updates in a second call, or makes one fused call: same run either way
     from otshare.train import loop
 
-    monkeypatch.setattr(loop, "_overlap_rule", lambda: overlap)
+    monkeypatch.setattr(loop, "overlap_rule", lambda: overlap)
     out = tmp_path / "run"
     train(get_preset("tiny"), out, progress=False)
     assert rows(out / "metrics.csv") == rows(tiny_run / "metrics.csv")

@@ -368,13 +368,19 @@ def test_per_sample_weights_reach_the_share_update_on_distinct_samples(stub, tmp
     w[0, ::2], w[1, :3] = 1.0, 0.5
     stub(w, measures=False)
     seen = []
-    fused = loop._share_step
+    real_steps = loop.replay_steps
 
-    def spy(states, batch, shared, weights, key):
-        seen.append((jax.device_get(batch), jax.device_get(shared), np.array(weights)))
-        return fused(states, batch, shared, weights, key)
+    def with_spy(module):  # the round's fused self+share step, watched
+        steps = real_steps(module)
 
-    monkeypatch.setattr(loop, "_share_step", spy)
+        def spy(states, batch, shared, weights, key):
+            seen.append((jax.device_get(batch), jax.device_get(shared), np.array(weights)))
+            return steps.share_step(states, batch, shared, weights, key)
+
+        return steps._replace(share_step=spy)
+
+    monkeypatch.setattr(loop, "replay_steps", with_spy)
+    monkeypatch.setattr(loop, "overlap_rule", lambda: False)  # the fused call
     config = _config(2)
     config = dataclasses.replace(config, sac=dataclasses.replace(config.sac, buffer_size=64))
     before, after = _run(config, tmp_path / "run")
@@ -419,9 +425,11 @@ def test_each_evaluation_episode_resets_with_its_own_seed(tmp_path, monkeypatch)
 
     config = _config(2, sharing="none")
     before, _ = _run(config, tmp_path / "run")
-    make = loop.make_task_env
-    monkeypatch.setattr(loop, "make_task_env", lambda spec: Logged(make(spec)))
-    loop.evaluate(before.learners, config, episodes=3)
+    from otshare.train import evaluation
+
+    make = evaluation.make_task_env
+    monkeypatch.setattr(evaluation, "make_task_env", lambda spec: Logged(make(spec)))
+    evaluation.evaluate(before.learners, config, episodes=3)
     assert sorted(resets) == sorted((i, 10**6 * 4 + 1000 * i + e)
                                     for i in range(2) for e in range(3))
 
