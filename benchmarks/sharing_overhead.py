@@ -253,7 +253,7 @@ def exp_batched_sliced_weights(fa, fp, fn, rng, n_projections=50, max_weight=1.0
     """EXPERIMENT: the ot rule's sliced SW_1 weights of all n pairs of a round in one batched call.
 
     Same distance as ``otshare.sharing`` (fresh unit directions per pair, shared by D_self and
-    D_share; SW_1 of equal-size uniform sets = mean |sorted difference|), but the anchor is
+    D_share; SW_1 of equal-size uniform sets = mean |sorted difference|), but the own is
     projected once (3 projections and sorts per pair instead of 4) and all pairs go through one
     batched matmul and one sort instead of ``2 n`` Python-level kernel calls. Directions come from
     one ``standard_normal`` draw for the round, so the random stream differs from the loop's.

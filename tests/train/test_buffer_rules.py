@@ -62,15 +62,15 @@ def test_batched_sliced_rule_equals_the_per_pair_kernel():
     from otshare.ot import random_directions, sliced_wasserstein_sorted
 
     data = np.random.default_rng(3).normal(size=(3, 4, 64, 10)).astype(np.float32)
-    anchor, positive, negative = data[0], data[1], data[2] + 1.0
+    own, own_second, shared = data[0], data[1], data[2] + 1.0
     dec = make_rule("ot", SharingConfig(n_projections=20))(
-        rule_inputs(anchor, positive, negative), np.random.default_rng(7))
+        rule_inputs(own, own_second, shared), np.random.default_rng(7))
     theta = random_directions(20, 10, np.random.default_rng(7), dtype=np.float32)
     for i in range(4):
         assert dec.d_self[i] == pytest.approx(
-            sliced_wasserstein_sorted(anchor[i], positive[i], theta), rel=1e-5)
+            sliced_wasserstein_sorted(own[i], own_second[i], theta), rel=1e-5)
         assert dec.d_share[i] == pytest.approx(
-            sliced_wasserstein_sorted(anchor[i], negative[i], theta), rel=1e-5)
+            sliced_wasserstein_sorted(own[i], shared[i], theta), rel=1e-5)
     np.testing.assert_allclose(dec.weight, np.minimum(dec.d_self / dec.d_share, 1.0))
 
 
@@ -162,26 +162,26 @@ def _translated(k=2, b=64, f=5, seed=11):
 @pytest.mark.parametrize("max_weight, want", [(3.0, 2.0), (1.5, 1.5), (1.0, 1.0)])
 def test_ot_weight_is_clipped_at_the_configured_max_weight(max_weight, want):
     # D_self = D(X, X + 2t) is twice D_share = D(X, X + t): the weight is 2, up to max_weight
-    anchor, near, far, _ = _translated()
+    own, near, far, _ = _translated()
     dec = make_rule("ot", SharingConfig(max_weight=max_weight))(
-        rule_inputs(anchor, far, near), np.random.default_rng(0))
+        rule_inputs(own, far, near), np.random.default_rng(0))
     np.testing.assert_allclose(dec.d_self / dec.d_share, 2.0, rtol=1e-4)
     np.testing.assert_allclose(dec.weight, want, rtol=1e-4)
 
 
 def test_max_sliced_rule_measures_d_share_on_the_other_tasks_batch():
-    # D_self on (anchor, positive), D_share on (anchor, negative), each the kernel with the seed
+    # D_self on (own, own_second), D_share on (own, shared), each the kernel with the seed
     # the rule draws for its pair from the round's generator
     from otshare.ot import max_sliced_wasserstein
 
-    anchor, near, far, norm = _translated()
+    own, near, far, norm = _translated()
     config = SharingConfig(distance="max_sliced", n_projections=8)
-    dec = make_rule("ot", config)(rule_inputs(anchor, near, far), np.random.default_rng(5))
+    dec = make_rule("ot", config)(rule_inputs(own, near, far), np.random.default_rng(5))
     rng = np.random.default_rng(5)
-    for i in range(len(anchor)):
+    for i in range(len(own)):
         kw = dict(n_candidates=8, n_iter=20, seed=int(rng.integers(2**31)))
-        assert dec.d_self[i] == pytest.approx(max_sliced_wasserstein(anchor[i], near[i], **kw))
-        assert dec.d_share[i] == pytest.approx(max_sliced_wasserstein(anchor[i], far[i], **kw))
+        assert dec.d_self[i] == pytest.approx(max_sliced_wasserstein(own[i], near[i], **kw))
+        assert dec.d_share[i] == pytest.approx(max_sliced_wasserstein(own[i], far[i], **kw))
         # the max over directions of |theta . t| is |t| (2|t| for the far batch), from below
         assert 0.9 * norm <= dec.d_self[i] <= norm * (1 + 1e-5)
         assert 1.8 * norm <= dec.d_share[i] <= 2 * norm * (1 + 1e-5)

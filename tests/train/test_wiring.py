@@ -54,8 +54,8 @@ class StubRule:
         self.inputs = []
 
     def __call__(self, inputs, rng):
-        self.calls.append((np.array(inputs.anchor), np.array(inputs.positive),
-                           np.array(inputs.negative)))
+        self.calls.append((np.array(inputs.own), np.array(inputs.own_second),
+                           np.array(inputs.shared)))
         self.inputs.append(inputs)
         k = len(inputs.receiver)
         w = self.weights if self.weights.ndim == 2 else np.resize(self.weights, k)
@@ -203,10 +203,10 @@ def test_share_update_is_sac_update_on_the_partner_batch_with_the_rule_weight(
     assert before.agent_step == L - 1 and after.agent_step == L
     buf = after.buffers
     if measures:
-        (anchor, positive, negative), = rule.calls
+        (own, own_second, shared), = rule.calls
         for i in range(2):  # the rule measured the receiver's own batches and the partner's
-            assert set(anchor[i][:, 0]) == {i} and set(positive[i][:, 0]) == {i}
-            assert set(negative[i][:, 0]) == {1 - i}
+            assert set(own[i][:, 0]) == {i} and set(own_second[i][:, 0]) == {i}
+            assert set(shared[i][:, 0]) == {1 - i}
     for i, w in enumerate((0.37, 0.81)):
         state = _one_task(before.learners, i)
         state, _ = sac.update(state, _batch_of(buf, i), np.ones(B, np.float32), jax.random.key(0))
@@ -229,11 +229,11 @@ def test_share_with_all_updates_on_every_partner_in_turn_with_its_weight(overlap
     weights = np.array([[0.2, 0.5, 0.9], [0.7, 0.3, 0.6]])  # [s, i]: s-th share update of task i
     rule = stub(weights.ravel())
     before, after = _run(_config(3, share_with="all"), tmp_path / "run")
-    (_, _, negative), = rule.calls
+    (_, _, shared), = rule.calls
     buf = after.buffers
     for i in range(3):
         partners = [(i + s + 1) % 3 for s in range(2)]
-        assert [set(negative[s * 3 + i][:, 0]) for s in range(2)] == [{p} for p in partners]
+        assert [set(shared[s * 3 + i][:, 0]) for s in range(2)] == [{p} for p in partners]
         state = _one_task(before.learners, i)
         state, _ = sac.update(state, _batch_of(buf, i), np.ones(B, np.float32), jax.random.key(0))
         for s, j in enumerate(partners):
@@ -245,10 +245,10 @@ def test_share_with_all_updates_on_every_partner_in_turn_with_its_weight(overlap
 def test_random_partner_is_another_task_and_its_batch_is_the_one_trained_on(stub, tmp_path):
     rule = stub([0.5, 0.6, 0.7])
     before, after = _run(_config(3), tmp_path / "run")
-    (_, _, negative), = rule.calls
+    (_, _, shared), = rule.calls
     buf = after.buffers
     for i in range(3):
-        (j,) = set(negative[i][:, 0].astype(int))
+        (j,) = set(shared[i][:, 0].astype(int))
         assert j != i
         state = _one_task(before.learners, i)
         state, _ = sac.update(state, _batch_of(buf, i), np.ones(B, np.float32), jax.random.key(0))
@@ -335,7 +335,7 @@ def test_q_values_are_the_receivers_critic_after_its_self_update(n, share_with, 
     before, after = _run(_config(n, share_with=share_with), tmp_path / "run")
     (inputs,) = rule.inputs
     k = n - 1 if share_with == "all" else 1
-    assert inputs.anchor.shape == (k * n, 0, 0)  # features are not computed for this rule
+    assert inputs.own.shape == (k * n, 0, 0)  # features are not computed for this rule
     assert len({(int(i), int(j)) for i, j in zip(inputs.receiver, inputs.other)}) == k * n
     for p, (i, j) in enumerate(zip(inputs.receiver, inputs.other)):
         state = _one_task(before.learners, i)
@@ -435,8 +435,8 @@ def test_each_evaluation_episode_resets_with_its_own_seed(tmp_path, monkeypatch)
 
 
 def test_the_trainer_builds_its_rule_with_the_run_s_ot_options(tmp_path, monkeypatch):
-    # --ot.max-weight must reach the rule the trainer uses: on batches X, X + 2t (positive) and
-    # X + t (negative) the ot weight is D_self / D_share = 2 when max_weight allows it
+    # --ot.max-weight must reach the rule the trainer uses: on batches X, X + 2t (own_second) and
+    # X + t (shared) the ot weight is D_self / D_share = 2 when max_weight allows it
     built = []
     make = loop.make_rule
     monkeypatch.setattr(loop, "make_rule",

@@ -26,12 +26,10 @@ Choices not fixed by the thesis's Table 4.2
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 from flax import struct
 
@@ -43,7 +41,6 @@ from otshare.agents.networks import (
     make_network,
     split_batch,
 )
-from otshare.agents.networks import spec_from_env
 
 __all__ = [
     "PPOConfig",

@@ -45,13 +45,12 @@ differ little (0.44 against 0.40 nats); set ``target_entropy_nats`` to use an ab
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 import optax
 from flax import struct
 
+from otshare.agents.batch import Batch
 from otshare.agents.config import SACConfig
 from otshare.agents.networks import (
     EnvSpec,
@@ -83,31 +82,6 @@ __all__ = [
 METRIC_NAMES: tuple[str, ...] = ("qf1_loss", "qf2_loss", "qf_loss", "actor_loss", "alpha_loss",
                                  "alpha", "entropy", "target_entropy", "qf1_values")
 """The metrics :func:`update` returns, in this order."""
-
-
-class Batch(NamedTuple):
-    """A batch of transitions (leading axis ``B``).
-
-    Attributes
-    ----------
-    obs : array, shape (B, *obs_shape)
-    action : int array, shape (B,)
-    reward : float array, shape (B,)
-    next_obs : array, shape (B, *obs_shape)
-    terminated : float or bool array, shape (B,)
-        1 where ``next_obs`` is terminal (no bootstrap). A time-limit truncation is *not* terminal.
-    discount : float array, shape (B,), optional
-        The factor of the bootstrapped value per sample, ``gamma ** m`` for an ``m``-step return
-        (``reward`` then holds the discounted sum of the ``m`` rewards and ``next_obs`` the
-        observation ``m`` steps on). None: ``config.gamma`` (one-step targets).
-    """
-
-    obs: jax.Array
-    action: jax.Array
-    reward: jax.Array
-    next_obs: jax.Array
-    terminated: jax.Array
-    discount: jax.Array | None = None
 
 
 @struct.dataclass
@@ -377,9 +351,32 @@ def _check_batch(batch: Batch, weight: jax.Array, spec: EnvSpec) -> jax.Array:
 
 
 def update_body(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array):
-    """Unjitted body of :func:`update`, for the trainer to ``vmap`` over tasks and fuse into
-    larger jitted steps (:mod:`otshare.train.round`); traced once per state structure and batch
-    shape."""
+    """One discrete-SAC update on ``batch`` with per-sample ``weight`` (unjitted: :func:`update` is its
+    jitted form; the trainer ``vmap``-s this body over tasks and fuses it into larger jitted steps,
+    :mod:`otshare.train.round`).
+
+    Order (as CleanRL ``sac_atari.py``): critics on the soft target; actor against the updated
+    critics; temperature on the pre-step policy; Polyak target. Every loss is ``mean_i(w_i l_i)``
+    (see the module docstring); an all-zero ``weight`` returns ``state`` unchanged.
+
+    Parameters
+    ----------
+    state : SACState
+    batch : Batch
+        Leading axis ``B`` on every field.
+    weight : array, shape (B,) or scalar
+        Multiplies the critic, actor and temperature loss of each sample.
+    key : jax PRNG key
+        Unused by the discrete update (kept for the learner contract).
+
+    Returns
+    -------
+    state : SACState
+    metrics : dict of str to scalar array
+        ``qf1_loss``, ``qf2_loss``, ``qf_loss``, ``actor_loss``, ``alpha_loss``, ``alpha`` (before the
+        step), ``entropy`` (mean policy entropy on ``batch.obs``, nats), ``target_entropy``,
+        ``qf1_values`` (mean Q1(s, a)); :data:`METRIC_NAMES`.
+    """
     del key  # exact expectations: the discrete update draws nothing (kept for the contract)
     config, spec = state.config, state.spec
     weight = _check_batch(batch, weight, spec)
@@ -493,27 +490,3 @@ def update_body(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array
 
 
 update = jax.jit(update_body)
-update.__doc__ = """One discrete-SAC update on ``batch`` with per-sample ``weight`` (jitted).
-
-Order (as CleanRL ``sac_atari.py``): critics on the soft target; actor against the updated
-critics; temperature on the pre-step policy; Polyak target. Every loss is ``mean_i(w_i l_i)``
-(see the module docstring); an all-zero ``weight`` returns ``state`` unchanged.
-
-Parameters
-----------
-state : SACState
-batch : Batch
-    Leading axis ``B`` on every field.
-weight : array, shape (B,) or scalar
-    Multiplies the critic, actor and temperature loss of each sample.
-key : jax PRNG key
-    Unused by the discrete update (kept for the learner contract).
-
-Returns
--------
-state : SACState
-metrics : dict of str to scalar array
-    ``qf1_loss``, ``qf2_loss``, ``qf_loss``, ``actor_loss``, ``alpha_loss``, ``alpha`` (before the
-    step), ``entropy`` (mean policy entropy on ``batch.obs``, nats), ``target_entropy``,
-    ``qf1_values`` (mean Q1(s, a)); :data:`METRIC_NAMES`.
-"""

@@ -2,8 +2,8 @@
 
 A rule is a function ``rule(inputs, rng) -> ShareDecision`` on the :class:`RuleInputs` of the
 ``k`` (receiver, other task) pairs of a round (thesis Algorithm 6): the pairs themselves, the state
-features of ``anchor`` and ``positive`` (two batches of the receiver's own buffer) and
-``negative`` (the other task's batch, the one shared), the receiver's Q-values on its own and on
+features of ``own`` and ``own_second`` (two batches of the receiver's own buffer) and
+``shared`` (the other task's batch, the one shared), the receiver's Q-values on its own and on
 the shared batch, and the run's declared task groups. A rule declares in ``needs`` what the
 trainer must compute for it (:data:`~otshare.sharing.rules.NEEDS`); the rest is left empty. It
 returns, per pair, the weight of every sample of the shared batch (shape (k,)) or of each sample
@@ -13,8 +13,8 @@ calls it once per round with all pairs, so a distance can share work across them
 * ``none``: weight 0, the agents train alone (the share update is skipped: a zero-weight update
   would change nothing, see ``otshare.agents.sac``).
 * ``full``: weight 1, shared samples count as the agent's own.
-* ``ot``: ``w = clip(D_self / D_share, 0, max_weight)`` with ``D_self = D(anchor, positive)`` and
-  ``D_share = D(anchor, negative)`` (Algorithm 6). ``D`` is selectable (``DISTANCES``). The clip at
+* ``ot``: ``w = clip(D_self / D_share, 0, max_weight)`` with ``D_self = D(own, own_second)`` and
+  ``D_share = D(own, shared)`` (Algorithm 6). ``D`` is selectable (``DISTANCES``). The clip at
   ``max_weight = 1`` by default keeps a shared batch from counting more than an own batch when,
   by sampling noise, the other task's batch is closer than the agent's second own batch;
   ``D_share = 0`` gives ``max_weight``.

@@ -43,8 +43,8 @@ class ShareDecision(NamedTuple):
 
 NEEDS = frozenset({"features", "q_values"})
 """What a rule may declare in its ``needs`` (the trainer computes nothing a rule does not need):
-``features``, the state features of the anchor, positive and negative batches; ``q_values``, the
-receiver's Q on its own batch and on the shared batch."""
+``features``, the state features of the receiver's two own batches and of the shared batch;
+``q_values``, the receiver's Q on its own batch and on the shared batch."""
 
 
 class RuleInputs(NamedTuple):
@@ -54,11 +54,11 @@ class RuleInputs(NamedTuple):
     ----------
     receiver, other : int arrays, shape (k,)
         The receiving task and the task whose batch is shared, per pair.
-    anchor, positive, negative : float32 arrays, shape (k, B, F)
+    own, own_second, shared : float32 arrays, shape (k, B, F)
         State features of two batches of the receiver's buffer and one of the other task's (the
         shared batch). Shape (k, 0, 0) unless the rule needs ``features``.
     q_own, q_shared : float arrays, shape (k, B), or None
-        The receiver's online ``Q1(s, a)`` on its own batch (the anchor's transitions) and on the
+        The receiver's online ``Q1(s, a)`` on its own batch (the transitions of ``own``) and on the
         shared batch, after the round's self update. None unless the rule needs ``q_values``.
     groups : int array, shape (n_tasks,)
         The declared group of every task of the run (each task its own group if none declared).
@@ -66,24 +66,24 @@ class RuleInputs(NamedTuple):
 
     receiver: np.ndarray
     other: np.ndarray
-    anchor: np.ndarray
-    positive: np.ndarray
-    negative: np.ndarray
+    own: np.ndarray
+    own_second: np.ndarray
+    shared: np.ndarray
     q_own: np.ndarray | None = None
     q_shared: np.ndarray | None = None
     groups: np.ndarray | None = None
 
 
-def rule_inputs(anchor, positive, negative, receiver=None, other=None, q_own=None, q_shared=None,
+def rule_inputs(own, own_second, shared, receiver=None, other=None, q_own=None, q_shared=None,
                 groups=None) -> RuleInputs:
     """:class:`RuleInputs` with defaults for what is not given: pairs ``(0, 1), (1, 2), ...``,
     no Q-values, every task its own group."""
-    k = len(anchor)
+    k = len(own)
     receiver = np.arange(k) if receiver is None else np.asarray(receiver)
     other = (receiver + 1) if other is None else np.asarray(other)
     if groups is None:
         groups = np.arange(max(int(receiver.max(initial=0)), int(other.max(initial=0))) + 1)
-    return RuleInputs(receiver, other, anchor, positive, negative, q_own, q_shared,
+    return RuleInputs(receiver, other, own, own_second, shared, q_own, q_shared,
                       np.asarray(groups))
 
 
@@ -98,7 +98,7 @@ class SharingConfig:
     n_projections: int = 50
     """Random directions of the sliced distance (fresh each update, shared by D_self and D_share)."""
     sinkhorn_reg: float = 0.05
-    """Sinkhorn regularisation, relative to the median pairwise cost of the anchor batch."""
+    """Sinkhorn regularisation, relative to the median pairwise cost of the own batch."""
     max_weight: float = 1.0
     """Upper clip of the ot weight."""
     direction_pool: int = 0
@@ -130,14 +130,14 @@ A rule has an attribute ``needs``, a subset of :data:`NEEDS`: what the caller mu
 BatchDistance = Callable[
     [np.ndarray, np.ndarray, np.ndarray, np.random.Generator], tuple[np.ndarray, np.ndarray]
 ]
-"""``distance(anchor, positive, negative, rng) -> (D_self, D_share)``, (k, B, F) in, (k,) out."""
+"""``distance(own, own_second, shared, rng) -> (D_self, D_share)``, (k, B, F) in, (k,) out."""
 
 
 def _per_pair(pair_distance) -> BatchDistance:
     """A batch distance from one that takes a single pair of (B, F) arrays."""
 
-    def distance(anchor, positive, negative, rng):
-        pairs = [pair_distance(a, p, n, rng) for a, p, n in zip(anchor, positive, negative)]
+    def distance(own, own_second, shared, rng):
+        pairs = [pair_distance(a, p, n, rng) for a, p, n in zip(own, own_second, shared)]
         d = np.asarray(pairs, np.float64).reshape(len(pairs), 2)
         return d[:, 0], d[:, 1]
 
@@ -189,7 +189,7 @@ def _sliced(config: SharingConfig) -> BatchDistance:
     """SW_1 by sort and match (thesis Alg. 5) for all k pairs of a round in one projection.
 
     One set of ``n_projections`` directions is used per call (per round), shared by every pair
-    and by D_self and D_share; a pair's anchor is projected and sorted once for both of them. The 3k batches are
+    and by D_self and D_share; a pair's own batch is projected and sorted once for both of them. The 3k batches are
     projected straight into one (3kB, L) array (no concatenated copy of the inputs), sorted
     along contiguous rows, and each direction's mean |difference| is divided by its length
     (see :func:`_direction_source`). The value is :func:`otshare.ot.sliced_wasserstein_sorted`
@@ -197,16 +197,16 @@ def _sliced(config: SharingConfig) -> BatchDistance:
     """
     draw = _direction_source(config)
 
-    def distance(anchor, positive, negative, rng):
-        k, b, f = anchor.shape
+    def distance(own, own_second, shared, rng):
+        k, b, f = own.shape
         g, norms = draw(f, rng)
         proj = np.empty((3, k * b, g.shape[1]), np.float32)
-        for i, x in enumerate((anchor, positive, negative)):
+        for i, x in enumerate((own, own_second, shared)):
             np.matmul(x.reshape(k * b, f), g, out=proj[i])
         # (L, 3, k, B) with contiguous rows: sorting a strided view was 2.5x slower
         s = np.ascontiguousarray(proj.reshape(3 * k * b, -1).T).reshape(-1, 3, k, b)
         s.sort(axis=-1)
-        diff = s[:, 1:] - s[:, :1]  # (L, 2, k, B): positive and negative minus anchor
+        diff = s[:, 1:] - s[:, :1]  # (L, 2, k, B): own_second and shared minus own
         np.abs(diff, out=diff)
         per_direction = diff.sum(axis=-1).astype(np.float64)  # (L, 2, k); pairwise float32 sum
         d = (per_direction / norms[:, None, None]).mean(axis=0) / b  # (2, k)
@@ -218,12 +218,12 @@ def _sliced(config: SharingConfig) -> BatchDistance:
 def _max_sliced(config: SharingConfig) -> BatchDistance:
     from otshare.ot import max_sliced_wasserstein
 
-    def pair(anchor, positive, negative, rng):
+    def pair(own, own_second, shared, rng):
         seed = int(rng.integers(2**31))
         kw = dict(n_candidates=config.n_projections, n_iter=20, seed=seed)
         return (
-            max_sliced_wasserstein(anchor, positive, **kw),
-            max_sliced_wasserstein(anchor, negative, **kw),
+            max_sliced_wasserstein(own, own_second, **kw),
+            max_sliced_wasserstein(own, shared, **kw),
         )
 
     return _per_pair(pair)
@@ -234,13 +234,13 @@ def _sinkhorn(config: SharingConfig) -> BatchDistance:
 
     from otshare.ot.kernels import sinkhorn_distance_jax
 
-    def pair(anchor, positive, negative, rng):
+    def pair(own, own_second, shared, rng):
         del rng
-        scale = float(np.median(ot.dist(anchor, anchor, metric="euclidean")))
+        scale = float(np.median(ot.dist(own, own, metric="euclidean")))
         reg = config.sinkhorn_reg * max(scale, 1e-6)
         return (
-            float(sinkhorn_distance_jax(anchor, positive, reg)),
-            float(sinkhorn_distance_jax(anchor, negative, reg)),
+            float(sinkhorn_distance_jax(own, own_second, reg)),
+            float(sinkhorn_distance_jax(own, shared, reg)),
         )
 
     return _per_pair(pair)
@@ -251,16 +251,16 @@ def _exact(config: SharingConfig) -> BatchDistance:
 
     del config
 
-    def pair(anchor, positive, negative, rng):
+    def pair(own, own_second, shared, rng):
         del rng
-        a = np.full(anchor.shape[0], 1.0 / anchor.shape[0])
+        a = np.full(own.shape[0], 1.0 / own.shape[0])
 
         def w1(y):
             b = np.full(y.shape[0], 1.0 / y.shape[0])
-            m = ot.dist(anchor.astype(np.float64), y.astype(np.float64), metric="euclidean")
+            m = ot.dist(own.astype(np.float64), y.astype(np.float64), metric="euclidean")
             return float(ot.emd2(a, b, m))
 
-        return w1(positive), w1(negative)
+        return w1(own_second), w1(shared)
 
     return _per_pair(pair)
 
@@ -324,7 +324,7 @@ def _ot(options: RuleOptions) -> SharingRule:
     distance = DISTANCES[config.distance](config)
 
     def rule(inputs: RuleInputs, rng):
-        d_self, d_share = distance(inputs.anchor, inputs.positive, inputs.negative, rng)
+        d_self, d_share = distance(inputs.own, inputs.own_second, inputs.shared, rng)
         return ShareDecision(ot_weight(d_self, d_share, config.max_weight), d_self, d_share)
 
     rule.needs = frozenset({"features"})

@@ -276,11 +276,11 @@ def rule_inputs(state, ctx: RoundContext, own: Transitions, shared: Transitions,
     Q-values (after its self update) on its own and on the shared batch; the task groups."""
     n, hp, needs = len(state.envs), ctx.hp, ctx.rule.needs
     tasks = np.arange(n)
-    f_own = f_own2 = f_shared = np.zeros((k * n, 0, 0), np.float32)
+    f_own = f_own_second = f_shared = np.zeros((k * n, 0, 0), np.float32)
     if "features" in needs:
         field = feature_field(ctx.features)
         # the second own batch of D_self: only the measured field is gathered
-        f_own2 = features(sample_field(state.buffers, field, np.concatenate([tasks] * k),
+        f_own_second = features(sample_field(state.buffers, field, np.concatenate([tasks] * k),
                                        hp.batch_size, state.rng), ctx.features)
         f_own = features(getattr(own, field), ctx.features)
         f_own = np.concatenate([f_own] * k) if k > 1 else f_own
@@ -293,7 +293,7 @@ def rule_inputs(state, ctx: RoundContext, own: Transitions, shared: Transitions,
                                           shared.action.reshape(k, n, -1)))
         q_own = np.tile(q[:, 0], (k, 1))
         q_shared = q[:, 1:].transpose(1, 0, 2).reshape(k * n, -1)
-    return RuleInputs(receivers, others, f_own, f_own2, f_shared, q_own, q_shared, ctx.groups)
+    return RuleInputs(receivers, others, f_own, f_own_second, f_shared, q_own, q_shared, ctx.groups)
 
 
 def other_tasks(n: int, mode: str, rng: np.random.Generator) -> np.ndarray:
