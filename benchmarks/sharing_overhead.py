@@ -7,10 +7,10 @@ Run from the repository root::
 
 It prints a table and writes ``benchmarks/results/sharing_overhead.json``.
 
-What is timed: rounds of the *real trainer loop*, ``otshare.train.loop._run``, nothing re-implemented
+What is timed: rounds of the *real trainer loop*, ``otshare.train.loop.run_replay``, nothing re-implemented
 and nothing subtracted. For each number of tasks (2 and 6, the thesis's multi-colour tasks of
 ``otshare.experiments.presets.multicolor_task_labels``, default ``SACConfig``: batch 256, buffer
-10k, learning_starts 400) two run states are built with ``loop._init_state``, one with
+10k, learning_starts 400) two run states are built with ``state.init_state``, one with
 ``sharing="full"`` and one with ``sharing="ot"`` (default ``SharingConfig``: sliced SW_1 on the
 flattened observations, 50 fresh directions per update, host NumPy), identical otherwise (same
 seed). Each is first advanced past ``learning_starts`` plus a few update rounds (this compiles the
@@ -29,13 +29,13 @@ rule on batches of the same shape, as ``_run`` makes them) to explain the differ
 
 Two settings, each for 2 and 6 tasks: this process as it is started (on this machine it may use
 both CPUs, as a single ``otshare train`` does, so the ``ot`` round computes the rule on the host
-while XLA runs the self update: ``otshare.train.loop._overlap_rule``), and a child process pinned
+while XLA runs the self update: ``otshare.train.round.overlap_rule``), and a child process pinned
 to one CPU before JAX starts, as every worker of ``otshare reproduce`` is, where the round makes
 one fused call instead. Each case records its CPUs and ``rule_overlapped``.
 
 The same is measured for ``cds`` (its round makes the self update first, then the receivers'
 Q-values on their own and shared batches, the per-sample quantile on the host, and the share
-updates: ``loop._update_round``) and for ``full`` with ``share_reward="relabel"`` (each step's
+updates: ``round.update_round``) and for ``full`` with ``share_reward="relabel"`` (each step's
 relabel info stored, the receivers' reward functions applied to every shared batch); each has its
 own within-repeat ratio to ``full``.
 
@@ -108,7 +108,7 @@ def rule_host_time(n_tasks: int, repeats: int) -> dict:
 
 
 def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int = 0) -> dict:
-    from otshare.train import loop
+    from otshare.train import loop, round as rnd, state as run_state
 
     states = {}
     tmp = tempfile.TemporaryDirectory()
@@ -116,13 +116,13 @@ def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int
     for arm in ARMS:
         cfg = _config(n_tasks, arm, 1)
         learning_starts = cfg.sac.learning_starts
-        relabel = loop._relabel(cfg)
-        state, labels = loop._init_state(cfg, relabel)
+        relabel = loop.relabel_of(cfg)
+        state, labels = run_state.init_state(cfg, relabel)
         paths = loop.RunPaths(Path(tmp.name) / arm)
         paths.root.mkdir(parents=True)
         step = learning_starts + warm_rounds
         cfg = _config(n_tasks, arm, step)
-        state = loop._run(cfg, paths, state, labels, False, None, relabel)
+        state = loop.run_replay(cfg, paths, state, labels, False, None, relabel)
         states[arm] = [state, labels, paths, step, relabel]
     rng = np.random.default_rng(seed)
     names = list(states)
@@ -135,7 +135,7 @@ def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int
             step += rounds
             cfg = _config(n_tasks, name, step)
             before = state.elapsed
-            state = loop._run(cfg, paths, state, labels, False, None, relabel)
+            state = loop.run_replay(cfg, paths, state, labels, False, None, relabel)
             samples[name].append((state.elapsed - before) / rounds)
             states[name] = [state, labels, paths, step, relabel]
     load_after = os.getloadavg()
@@ -147,7 +147,7 @@ def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int
     return {
         "n_tasks": n_tasks,
         "cpus": sorted(os.sched_getaffinity(0)),
-        "rule_overlapped": loop._overlap_rule(),
+        "rule_overlapped": rnd.overlap_rule(),
         "rounds_per_segment": rounds,
         "repeats": repeats,
         "warm_rounds_after_learning_starts": warm_rounds,
@@ -194,7 +194,7 @@ def run(quick: bool) -> dict:
     ]
     return {
         **result_header("sharing_overhead", "python benchmarks/sharing_overhead.py", quick),
-        "method": "RunState.elapsed growth over segments of loop._run (loop body only; the "
+        "method": "RunState.elapsed growth over segments of loop.run_replay (loop body only; the "
                   "evaluation/checkpoint at segment end excluded), full and ot interleaved",
         "tasks": "multicolor_task_labels(n), default SACConfig and SharingConfig, share_with=random",
         "cases": cases,

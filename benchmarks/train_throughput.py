@@ -211,44 +211,41 @@ class Sections:
 
 def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: bool) -> dict:
     """One instrumented run (see the module docstring); returns the section split."""
-    from otshare.train import loop
+    from otshare.train import loop, round as rnd, run_dir, state as run_state
 
     config = make_config(n, eval_every, learning_starts)
     sec = Sections()
-    saved = {name: getattr(loop, name) for name in
-             ("_act_all", "_self_step", "_share_step", "_share_only_step", "add", "sample", "_features", "evaluate",
-              "_save_checkpoint", "_write_csv", "make_rule")}
-    inner_eval = saved["evaluate"]
+    saved = {(mod, name): getattr(mod, name) for mod, name in
+             ((loop, "replay_steps"), (rnd, "add"), (rnd, "sample"), (rnd, "features"),
+              (loop, "evaluate"), (loop, "save_state"), (run_dir, "write_rows"),
+              (loop, "make_rule"))}
     try:
-        loop._act_all = sec.wrap("act (_act_all, blocked)", saved["_act_all"], block=True)
-        loop._self_step = sec.wrap("jitted self step", saved["_self_step"], block=True)
-        loop._share_step = sec.wrap("jitted self+share step", saved["_share_step"], block=True)
-        loop._share_only_step = sec.wrap("jitted share step (after the rule)",
-                                         saved["_share_only_step"], block=True)
-        loop.add = sec.wrap("buffer add", saved["add"])
-        loop.sample = sec.wrap("buffer sample", saved["sample"])
-        loop._features = sec.wrap("features (uint8 -> float32)", saved["_features"])
-        loop._save_checkpoint = sec.wrap("checkpoint", saved["_save_checkpoint"])
-        loop._write_csv = sec.wrap("csv", saved["_write_csv"])
+        def replay_steps(module):  # the round's jitted calls, blocked and timed (not evaluation's)
+            steps = saved[(loop, "replay_steps")](module)
+            return steps._replace(
+                act_all=sec.wrap("act (act_all, blocked)", steps.act_all, block=True),
+                self_step=sec.wrap("jitted self step", steps.self_step, block=True),
+                share_step=sec.wrap("jitted self+share step", steps.share_step, block=True),
+                share_only=sec.wrap("jitted share step (after the rule)", steps.share_only,
+                                    block=True))
+
+        loop.replay_steps = replay_steps
+        rnd.add = sec.wrap("buffer add", saved[(rnd, "add")])
+        rnd.sample = sec.wrap("buffer sample", saved[(rnd, "sample")])
+        rnd.features = sec.wrap("features (uint8 -> float32)", saved[(rnd, "features")])
+        loop.save_state = sec.wrap("checkpoint", saved[(loop, "save_state")])
+        run_dir.write_rows = sec.wrap("csv", saved[(run_dir, "write_rows")])
 
         def make_rule(name, *options):
-            return sec.wrap(f"sharing rule ({name})", saved["make_rule"](name, *options))
+            return sec.wrap(f"sharing rule ({name})", saved[(loop, "make_rule")](name, *options))
 
         loop.make_rule = make_rule
-
-        def evaluate(*a, **k):  # evaluation's own act calls are counted inside it, not in "act"
-            loop._act_all = saved["_act_all"]
-            try:
-                return sec.wrap("evaluation", inner_eval)(*a, **k)
-            finally:
-                loop._act_all = sec.wrap("act (_act_all, blocked)", saved["_act_all"], block=True)
-
-        loop.evaluate = evaluate
+        loop.evaluate = sec.wrap("evaluation", saved[(loop, "evaluate")])
         with tempfile.TemporaryDirectory() as tmp:
             paths = loop.RunPaths(Path(tmp) / "run")
             paths.root.mkdir()
             t0 = time.perf_counter()
-            state, labels = loop._init_state(config, None)
+            state, labels = run_state.init_state(config, None)
             t_init = time.perf_counter() - t0
             for env in state.envs:
                 env.step = sec.wrap("env.step", env.step)
@@ -257,13 +254,13 @@ def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: boo
             t1 = time.perf_counter()
             if prof:
                 prof.enable()
-            state = loop._run(config, paths, state, labels, False, None, None)
+            state = loop.run_replay(config, paths, state, labels, False, None, None)
             if prof:
                 prof.disable()
             t_run = time.perf_counter() - t1
     finally:
-        for name, fn in saved.items():
-            setattr(loop, name, fn)
+        for (mod, name), fn in saved.items():
+            setattr(mod, name, fn)
     accounted = sum(sec.t.values())
     out = {
         "n_tasks": n,

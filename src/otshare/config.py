@@ -92,9 +92,12 @@ def parse_groups(groups: tuple[str, ...], tasks: tuple[str, ...]) -> tuple[int, 
     """
     ids: dict[int, int] = {}
     for g, group in enumerate(groups):
-        refs = [r for r in str(group).split("+") if r.strip()]
-        if not refs:
+        refs = str(group).split("+")
+        if not any(r.strip() for r in refs):
             raise ValueError(f"group {group!r} is empty; write tasks joined by +, e.g. 0+1")
+        if not all(r.strip() for r in refs):
+            raise ValueError(f"group {group!r} has an empty entry (a + with no task beside it); "
+                             "write tasks joined by +, e.g. 0+1")
         for ref in refs:
             i = _task_ref(ref, tasks, group)
             if i in ids:
@@ -175,10 +178,34 @@ class TrainConfig:
             raise ValueError(
                 "share_reward=relabel needs one-step targets (--sac.n-step 1): an n-step return "
                 "stored for the source task cannot be relabelled step by step")
+        learner = LEARNERS[self.algo]
+        hp = learner.hyper(self)
+        if not learner.shares and self.sharing != "none":
+            raise ValueError(
+                f"{self.algo} trains each task alone and shares nothing: give --sharing none "
+                f"(or a learner that shares: {', '.join(k for k, v in LEARNERS.items() if v.shares)})")
+        if learner.shares and hp.learning_starts >= self.agent_steps:
+            raise ValueError(
+                f"no update would happen: {self.algo}'s learning_starts ({hp.learning_starts} "
+                f"random steps first) is not below the steps of each task ({self.agent_steps} = "
+                f"total_steps {self.total_steps} // {len(self.tasks)} tasks); raise --total-steps "
+                f"or lower --{self.algo}.learning-starts")
         if self.sharing == "oracle" and not self.groups:
             raise ValueError(
                 "the oracle rule needs declared groups: give --groups (e.g. --groups 0+1 2+3) "
                 "or a --suite that declares them")
+
+    def warnings(self) -> list[str]:
+        """Settings that can train but are probably not what was meant (the CLI prints them)."""
+        out = []
+        if len(self.tasks) == 1 and self.sharing != "none":
+            out.append(f"one task and rule {self.sharing!r}: there is no other task to share "
+                       "with, so the run trains alone (as --sharing none)")
+        twice = sorted({t for t in self.tasks if self.tasks.count(t) > 1})
+        if twice:
+            out.append(f"task {twice[0]!r} is given more than once: its agents train side by side "
+                       "on the same task (and share with each other)")
+        return out
 
     @property
     def task_specs(self) -> tuple[TaskSpec, ...]:

@@ -66,6 +66,11 @@ class SACConfig:
         if self.buffer_size < self.n_step:
             raise ValueError(f"SACConfig.buffer_size ({self.buffer_size}) must be >= n_step "
                              f"({self.n_step}): an n-step row is extended for n - 1 steps")
+        if self.batch_size > self.buffer_size:
+            raise ValueError(f"SACConfig.batch_size ({self.batch_size}) is larger than "
+                             f"buffer_size ({self.buffer_size}): every batch would repeat the "
+                             "buffer's transitions; lower --sac.batch-size or raise "
+                             "--sac.buffer-size")
         if self.learning_starts < 0:
             raise ValueError(f"SACConfig.learning_starts must be >= 0, got {self.learning_starts}")
         if not 0.0 <= self.gamma <= 1.0:

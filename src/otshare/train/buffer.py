@@ -17,6 +17,8 @@ valid ``m``-step target with ``m < n``.
 
 from __future__ import annotations
 
+import os
+
 from typing import NamedTuple
 
 import numpy as np
@@ -61,14 +63,38 @@ class ReplayBuffers(NamedTuple):
         return int(self.data.action.shape[1])
 
 
+def buffer_bytes(n_tasks: int, capacity: int, obs_shape: tuple[int, ...], obs_dtype: np.dtype,
+                 info_width: int = 0) -> int:
+    """Bytes the buffers of :func:`init_buffers` hold: per transition two observations, the
+    action, reward, terminated flag and step count (4 bytes each), the position (8) and the
+    relabel info (4 per value)."""
+    obs = int(np.prod(obs_shape, dtype=np.int64)) * np.dtype(obs_dtype).itemsize
+    return n_tasks * capacity * (2 * obs + 4 * 4 + 8 + 4 * info_width)
+
+
+def machine_memory() -> int | None:
+    """This machine's physical memory in bytes (None where the OS does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
 def init_buffers(
     n_tasks: int, capacity: int, obs_shape: tuple[int, ...], obs_dtype: np.dtype,
     info_width: int = 0,
 ) -> ReplayBuffers:
     """Empty buffers; observations keep their own dtype (uint8 MiniGrid images stay 1 byte);
-    ``info_width`` float32 values of relabel info per transition."""
+    ``info_width`` float32 values of relabel info per transition. ``ValueError`` if they would
+    need more memory than the machine has (checked before anything is allocated)."""
     if capacity < 1:
         raise ValueError(f"buffer capacity must be >= 1, got {capacity}")
+    need, have = buffer_bytes(n_tasks, capacity, obs_shape, obs_dtype, info_width), machine_memory()
+    if have is not None and need > have:
+        raise ValueError(
+            f"replay buffers of {capacity} transitions for each of {n_tasks} tasks would need "
+            f"{need / 2**30:.1f} GiB, more than this machine's {have / 2**30:.1f} GiB; lower "
+            "the buffer size (e.g. --sac.buffer-size)")
     shape = (n_tasks, capacity)
     data = Transitions(
         obs=np.zeros(shape + tuple(obs_shape), obs_dtype),

@@ -217,13 +217,18 @@ def mark_finished(paths: RunPaths, **fields: Any) -> None:
 
 # --------------------------------------------------------------------------- checkpoint
 def save_pickle(path: Path, obj: Any) -> None:
-    """Pickle ``obj`` to ``path`` atomically (temporary file, fsync, rename)."""
+    """Pickle ``obj`` to ``path`` atomically (temporary file, fsync, rename); the previous file
+    stays whole if writing fails, and the temporary file is removed."""
     tmp = path.with_suffix(".tmp")
-    with tmp.open("wb") as fh:
-        pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with tmp.open("wb") as fh:
+            pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:  # a full disk, Ctrl-C: no half-written file left behind
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def save_checkpoint(paths: RunPaths, payload: dict) -> None:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from otshare.agents.registry import get_learner
 from otshare.experiments import aggregate as agg
 from otshare.experiments.report.common import (
     FIG_DIR,
@@ -71,7 +72,8 @@ def experiment_of(run: Run) -> str:
     """The thesis experiment a run belongs to (``ppo-corner``, ``left-right``, ``multicolor``), or
     ``other``."""
     tasks = run.tasks
-    if run.config.get("algo") == "ppo" and len(tasks) == 1 and _corner(tasks[0]):
+    alone = get_learner(run.config.get("algo", "sac")).kind == "rollout"  # Sec. 4.1.2: PPO
+    if alone and len(tasks) == 1 and _corner(tasks[0]):
         return "ppo-corner"
     if tasks == ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"):
         return "left-right"

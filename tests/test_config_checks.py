@@ -1,0 +1,50 @@
+"""Configurations that cannot do what they say are one-line errors; legitimate but odd ones warn."""
+
+import dataclasses
+
+import pytest
+
+from otshare.agents.config import SACConfig
+from otshare.config import TrainConfig
+
+ROOMS = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
+
+
+def test_no_update_would_happen_is_an_error_naming_both_numbers():
+    with pytest.raises(ValueError, match=r"no update would happen: sac's learning_starts \(5000 "
+                                         r"random steps first\) is not below the steps of each "
+                                         r"task \(2000 = total_steps 4000 // 2 tasks\)"):
+        TrainConfig(tasks=ROOMS, total_steps=4000, sac=SACConfig(learning_starts=5000,
+                                                                 buffer_size=100_000))
+    # one step of learning is enough to be a run
+    TrainConfig(tasks=ROOMS, total_steps=4000, sac=SACConfig(learning_starts=1999))
+
+
+def test_a_learner_that_trains_alone_refuses_a_sharing_rule():
+    with pytest.raises(ValueError, match="ppo trains each task alone and shares nothing: give "
+                                         "--sharing none"):
+        TrainConfig(tasks=ROOMS, algo="ppo", sharing="full")
+    TrainConfig(tasks=ROOMS, algo="ppo", sharing="none")
+
+
+def test_a_batch_larger_than_the_buffer_is_an_error():
+    with pytest.raises(ValueError, match=r"batch_size \(5000\) is larger than buffer_size \(500\)"):
+        SACConfig(batch_size=5000, buffer_size=500)
+    SACConfig(batch_size=500, buffer_size=500)
+
+
+@pytest.mark.parametrize("groups", [("0+",), ("+1",), ("0++1",)])
+def test_a_group_with_an_empty_entry_is_an_error(groups):
+    with pytest.raises(ValueError, match="has an empty entry"):
+        TrainConfig(tasks=ROOMS + ("OTShare/Room-Left-v0",), groups=groups)
+
+
+def test_odd_but_legitimate_settings_warn():
+    assert TrainConfig(tasks=ROOMS).warnings() == []
+    one = TrainConfig(tasks=ROOMS[:1], sharing="ot", total_steps=1000)
+    assert one.warnings() == ["one task and rule 'ot': there is no other task to share with, "
+                              "so the run trains alone (as --sharing none)"]
+    assert TrainConfig(tasks=ROOMS[:1], sharing="none", total_steps=1000).warnings() == []
+    twice = dataclasses.replace(TrainConfig(tasks=ROOMS), tasks=ROOMS + ROOMS[:1])
+    assert twice.warnings() == [f"task {ROOMS[0]!r} is given more than once: its agents train "
+                                "side by side on the same task (and share with each other)"]
