@@ -392,8 +392,27 @@ def _run_local(specs: list[RunSpec], index: list[int], workers: int | None, addr
                      "wall_time_s": 0.0, "log": str(Path(payloads[k][2]) / LOG_FILE),
                      "error": f"worker process died: {err}"}
             yield index[k], _outcome(d)
+    except BaseException:  # Ctrl-C (or an error here): stop the workers now, not after their runs
+        _stop_workers(pool)
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _stop_workers(pool) -> None:
+    """Terminate a process pool's workers at once (their runs resume from their checkpoints on
+    the next invocation). ``ProcessPoolExecutor`` has no public way before Python 3.14
+    (``terminate_workers``), so its ``_processes`` are terminated directly."""
+    stop = getattr(pool, "terminate_workers", None)
+    if stop is not None:
+        stop()
+        return
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(timeout=5)
 
 
 def _import_ray():
