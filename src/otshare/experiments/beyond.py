@@ -86,9 +86,8 @@ def write_plans(out: Path, quick: bool, outcomes: list[dict] | None = None,
                 extra: dict | None = None) -> list[Path]:
     """Write each suite's ``compare.json`` (its plan; with the outcomes once run), so that each
     suite directory is a comparison ``otshare report`` can rebuild; return the suite dirs."""
-    import json
-
     from otshare.experiments.compare import COMPARE_FILE, make_plan
+    from otshare.experiments.sweep import write_record
 
     dirs = []
     for entry in PLAN:
@@ -98,6 +97,6 @@ def write_plans(out: Path, quick: bool, outcomes: list[dict] | None = None,
         plan = {**make_plan(suite_config(entry.suite, quick), _arms(entry),
                             range(QUICK_SEEDS if quick else entry.seeds), entry.suite, quick),
                 **(extra or {}), "outcomes": mine}
-        (root / COMPARE_FILE).write_text(json.dumps(plan, indent=2) + "\n")
+        write_record(root / COMPARE_FILE, plan)
         dirs.append(root)
     return dirs

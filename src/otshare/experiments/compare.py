@@ -2,7 +2,7 @@
 
 A comparison is an experiment like the thesis's: its runs go through the same runner
 (:func:`otshare.experiments.runner.run_all`: finished runs skipped, killed runs resumed, a failed
-run isolated), and its report (:mod:`otshare.experiments.report.compare`) uses the same statistics
+run isolated) under the same record (:mod:`otshare.experiments.sweep`), and its report (:mod:`otshare.experiments.report.compare`) uses the same statistics
 and verdict rules as the reproduction's.
 
 An *arm* is a sharing rule with a reward label of the shared data, written ``RULE`` (label
@@ -21,11 +21,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from otshare.experiments.runner import RunSpec, outcomes_table, run_all
+from otshare.experiments.runner import RunSpec
+from otshare.experiments.sweep import RunOptions, first_started, now, read_record, run_recorded
 from otshare.provenance import command_line, machine_info
 
 __all__ = ["COMPARE_FILE", "Arm", "arm_of", "compare", "compare_specs", "make_plan",
@@ -167,45 +167,32 @@ def compare(
     if not seeds:
         raise ValueError("--seeds must be at least 1")
     out = Path(out)
-    plan_path = out / COMPARE_FILE
-    previous = {}
-    if plan_path.is_file():
-        try:
-            previous = json.loads(plan_path.read_text())
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{plan_path} is not valid JSON ({err}); remove it or choose "
-                             "another --out") from None
+
+    def conflict(previous: dict) -> str | None:
         if (_shared_settings(previous.get("base", {})) != _shared_settings(_as_json(base))
                 or bool(previous.get("quick")) != bool(quick)):
-            raise ValueError(f"{out} holds a comparison with other tasks or settings; choose "
-                             "another --out (or the same flags to continue it)")
-    elif out.exists() and not out.is_dir():
+            return (f"{out} holds a comparison with other tasks or settings; choose another "
+                    "--out (or the same flags to continue it)")
+        return None
+
+    previous = read_record(out / COMPARE_FILE, conflict)
+    if not previous and out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file; give a directory")
     check_runnable(base, arms)
     prefix = "quick-" if quick else ""
     specs = compare_specs(base, arms, seeds, out, prefix)
-    out.mkdir(parents=True, exist_ok=True)
     plan = make_plan(base, arms, set(previous.get("seeds", [])) | set(seeds), suite, quick)
     plan["arms"] = list(previous.get("arms", []))
     plan["arms"] += [a.name for a in arms if a.name not in plan["arms"]]
-    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    started = now()
     plan.update({
         "started": started,
-        "first_started": previous.get("first_started") or started,
+        "first_started": first_started(previous, started),
         "backend": backend,
         "workers": workers or os.cpu_count(),
         "machine": machine_info(),
         "command": command_line(),
     })
-    plan_path.write_text(json.dumps({**previous, **plan, "finished": None}, indent=2) + "\n")
-    t0 = time.perf_counter()
-    outcomes = run_all(specs, backend=backend, workers=workers, address=address,
-                       progress=progress)
-    plan["wall_time_s"] = time.perf_counter() - t0
-    plan["total_wall_time_s"] = previous.get("total_wall_time_s", 0.0) + plan["wall_time_s"]
-    plan["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    old = {o["name"]: o for o in previous.get("outcomes", [])}
-    old.update({o["name"]: o for o in outcomes_table(outcomes)})
-    plan["outcomes"] = list(old.values())
-    plan_path.write_text(json.dumps({**previous, **plan}, indent=2) + "\n")
+    run_recorded(out / COMPARE_FILE, previous, plan, specs,
+                 RunOptions(backend, workers, address, progress))
     return build_compare_report(out)

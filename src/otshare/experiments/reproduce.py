@@ -19,6 +19,7 @@ its run names start with ``quick-`` and the report says QUICK in its title and e
 Layout of a sweep directory::
 
     OUT/sweep.json                       what was run, when, where, how long, the outcomes
+                                         (written by :mod:`otshare.experiments.sweep`)
     OUT/toy/table.json                   Table 4.1
     OUT/<experiment>/<run name>/         one run directory per run (see docs/train.md),
                                          plus done.json, log.txt (and visitation_task0.npz)
@@ -30,11 +31,18 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from otshare.experiments.runner import RunSpec, outcomes_table, run_all
+from otshare.experiments.runner import RunSpec
+from otshare.experiments.sweep import (
+    RunOptions,
+    first_started,
+    interrupted_invocations,
+    now,
+    read_record,
+    run_recorded,
+)
 from otshare.provenance import command_line, machine_info
 
 __all__ = [
@@ -233,19 +241,17 @@ def reproduce(
 
     names = _check_only(only)
     out = Path(out)
+
+    def conflict(previous: dict) -> str | None:
+        if bool(previous.get("quick")) == bool(quick):
+            return None
+        kind = "quick" if previous.get("quick") else "full"
+        return (f"{out} holds a {kind} reproduction; use another --out for a "
+                f"{'quick' if quick else 'full'} one")
+
     sweep_path = out / SWEEP_FILE
-    previous = {}
-    if sweep_path.is_file():
-        previous = json.loads(sweep_path.read_text())
-        if bool(previous.get("quick")) != bool(quick):
-            kind = "quick" if previous.get("quick") else "full"
-            raise ValueError(
-                f"{out} holds a {kind} reproduction; use another --out for a "
-                f"{'quick' if quick else 'full'} one"
-            )
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    previous = read_record(sweep_path, conflict)
+    started = now()
     record = {
         "quick": bool(quick),
         "experiments": sorted(set(previous.get("experiments", [])) | set(names),
@@ -256,31 +262,26 @@ def reproduce(
         "workers": workers or os.cpu_count(),
         "machine": machine_info(),
         "command": command_line(),
-        # kept from the very first invocation, also when that one was killed before it finished
-        "first_started": previous.get("first_started") or previous.get("started") or started,
-        "interrupted_invocations": previous.get("interrupted_invocations", 0)
-        + (1 if previous and previous.get("finished") is None else 0),
+        "first_started": first_started(previous, started),
+        "interrupted_invocations": interrupted_invocations(previous),
     }
-    sweep_path.write_text(json.dumps({**previous, **record, "finished": None}, indent=2) + "\n")
-    if "toy" in names:
-        _toy(out)
     specs = [s for n in names for s in experiment_specs(n, out, quick)]
+
+    def before_runs() -> None:
+        if "toy" in names:
+            _toy(out)
+        if "beyond" in names:
+            from otshare.experiments.beyond import write_plans
+
+            write_plans(out, quick, extra=_suite_record(record))
+
+    written = run_recorded(sweep_path, previous, record, specs,
+                           RunOptions(backend, workers, address, progress),
+                           before_runs=before_runs, count_invocations=True)
     if "beyond" in names:
         from otshare.experiments.beyond import write_plans
 
-        write_plans(out, quick, extra=_suite_record(record))
-    outcomes = run_all(specs, backend=backend, workers=workers, address=address,
-                       progress=progress) if specs else []
-    record["wall_time_s"] = time.perf_counter() - t0
-    record["total_wall_time_s"] = previous.get("total_wall_time_s", 0.0) + record["wall_time_s"]
-    record["invocations"] = previous.get("invocations", 0) + 1
-    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    old = {o["name"]: o for o in previous.get("outcomes", [])}
-    old.update({o["name"]: o for o in outcomes_table(outcomes)})
-    record["outcomes"] = list(old.values())
-    sweep_path.write_text(json.dumps({**previous, **record}, indent=2) + "\n")
-    if "beyond" in names:
-        write_plans(out, quick, record["outcomes"], _suite_record(record))
+        write_plans(out, quick, written["outcomes"], _suite_record(written))
     return build_report(out)
 
 
