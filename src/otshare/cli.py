@@ -248,7 +248,8 @@ class Compare:
 def run_compare(args: Compare, default: TrainConfig) -> None:
     import dataclasses as dc
 
-    from otshare.experiments.compare import compare, parse_arms, quick_sizes
+    from otshare.experiments.compare import compare
+    from otshare.experiments.comparison import parse_arms, quick_sizes
 
     arms = parse_arms(args.rules, args.share_rewards)
     config = args.config
@@ -273,7 +274,9 @@ def _print_compare(report: Path) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    plan = json_module.loads((report.parent / "compare.json").read_text())
+    from otshare.experiments.comparison import COMPARE_FILE
+
+    plan = json_module.loads((report.parent / COMPARE_FILE).read_text())
     arms = plan.get("results", {}).get("arms", {})
     table = Table(title=f"{plan.get('suite') or 'tasks'}: evaluation return, mean over tasks "
                         "and seeds [95% CI]", title_justify="left")

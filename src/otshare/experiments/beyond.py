@@ -1,6 +1,6 @@
 """The beyond-the-thesis experiment: sharing across tasks that differ, with the field's baselines.
 
-``otshare reproduce --only beyond`` runs one comparison (:mod:`otshare.experiments.compare`) per
+``otshare reproduce --only beyond`` runs one comparison (:mod:`otshare.experiments.comparison`) per
 suite of :data:`PLAN`, each into ``OUT/beyond/<suite>/`` (its own ``compare.json``, runs and
 ``compare.md``), and the reproduction report judges the claims of
 :mod:`otshare.experiments.report.beyond` on them. Suites, arms, seeds, budgets and the verdict
@@ -24,6 +24,9 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+
+from otshare.experiments.comparison import COMPARE_FILE, compare_specs, make_plan, parse_arms
+from otshare.experiments.sweep import write_record
 
 __all__ = ["EXPERIMENT", "PLAN", "BeyondSuite", "beyond_specs", "suite_config", "write_plans"]
 
@@ -65,15 +68,11 @@ def suite_config(name: str, quick: bool = False):
 
 
 def _arms(entry: BeyondSuite):
-    from otshare.experiments.compare import parse_arms
-
     return parse_arms(entry.arms)
 
 
 def beyond_specs(out: Path, quick: bool = False) -> list:
     """Every run of the experiment, suite after suite (:class:`~otshare.experiments.runner.RunSpec`)."""
-    from otshare.experiments.compare import compare_specs
-
     specs = []
     for entry in PLAN:
         seeds = range(QUICK_SEEDS if quick else entry.seeds)
@@ -86,9 +85,6 @@ def write_plans(out: Path, quick: bool, outcomes: list[dict] | None = None,
                 extra: dict | None = None) -> list[Path]:
     """Write each suite's ``compare.json`` (its plan; with the outcomes once run), so that each
     suite directory is a comparison ``otshare report`` can rebuild; return the suite dirs."""
-    from otshare.experiments.compare import COMPARE_FILE, make_plan
-    from otshare.experiments.sweep import write_record
-
     dirs = []
     for entry in PLAN:
         root = Path(out) / EXPERIMENT / entry.suite

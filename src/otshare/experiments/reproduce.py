@@ -36,6 +36,7 @@ from pathlib import Path
 
 from otshare.experiments.runner import RunSpec
 from otshare.experiments.sweep import (
+    SWEEP_FILE,
     RunOptions,
     first_started,
     interrupted_invocations,
@@ -60,8 +61,6 @@ __all__ = [
 
 EXPERIMENTS: tuple[str, ...] = ("toy", "ppo-corner", "left-right", "multicolor", "beyond")
 """Experiment names, in the order they run (and appear in the report)."""
-
-SWEEP_FILE = "sweep.json"
 
 CORNER_TASKS: dict[str, str] = {
     "TopLeft": "OTShare/EmptyRoom-TopLeft-v0",

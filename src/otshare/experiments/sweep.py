@@ -29,8 +29,12 @@ from pathlib import Path
 
 from otshare.experiments.runner import RunSpec, outcomes_table, run_all
 
-__all__ = ["TIME_FORMAT", "RunOptions", "first_started", "interrupted_invocations", "now",
+__all__ = ["SWEEP_FILE", "TIME_FORMAT", "RunOptions", "first_started", "interrupted_invocations", "now",
            "read_record", "run_recorded", "write_record"]
+
+SWEEP_FILE = "sweep.json"
+"""The record of ``otshare reproduce`` in its sweep directory (a comparison's is
+:data:`otshare.experiments.comparison.COMPARE_FILE`)."""
 
 TIME_FORMAT = "%Y-%m-%dT%H:%M:%S%z"
 """How a record writes a moment (``started``, ``first_started``, ``finished``)."""

@@ -29,6 +29,7 @@ import numpy as np
 
 from otshare.experiments import aggregate as agg
 from otshare.experiments.beyond import EXPERIMENT, PLAN
+from otshare.experiments.comparison import COMPARE_FILE
 from otshare.experiments.report.common import N_BOOT, _diff, _Doc
 from otshare.experiments.report.compare import (
     ArmResults,
@@ -116,7 +117,6 @@ def section_beyond(doc: _Doc, root: Path) -> list[Claim]:
     """Add the experiment's section (one compare report per suite, then the claims); return the
     claims (empty, and the section omitted, if the experiment was not run)."""
     from otshare.config import parse_groups
-    from otshare.experiments.report.compare import COMPARE_FILE
 
     import json
 

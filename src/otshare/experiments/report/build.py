@@ -35,6 +35,7 @@ from otshare.experiments.report.compare import (
 )
 from otshare.experiments.report.single import single_run
 from otshare.experiments.report.verdicts import VERDICTS
+from otshare.experiments.sweep import SWEEP_FILE
 
 THESIS_SECTIONS = ("toy", "ppo-corner", "left-right", "multicolor")
 
@@ -107,8 +108,8 @@ def build_report(sweep_dir: Path) -> Path:
     if is_compare_dir(root):
         return build_compare_report(root)
     sweep = {}
-    if (root / "sweep.json").is_file():
-        sweep = json.loads((root / "sweep.json").read_text())
+    if (root / SWEEP_FILE).is_file():
+        sweep = json.loads((root / SWEEP_FILE).read_text())
     runs = [r for r in load_runs(root) if not _in_comparison(r, root)]
     beyond_dir = root / "beyond"
     if not runs and not (root / "toy" / "table.json").is_file() and not beyond_dir.is_dir():

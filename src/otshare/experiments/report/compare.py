@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from otshare.experiments import aggregate as agg
-from otshare.experiments.compare import COMPARE_FILE, RUNS_DIR, arm_of
+from otshare.experiments.comparison import COMPARE_FILE, RUNS_DIR, arm_of
 from otshare.experiments.report.common import (
     FIG_DIR,
     N_BOOT,
@@ -45,6 +45,7 @@ from otshare.experiments.report.common import (
     load_runs,
 )
 from otshare.experiments.report.verdicts import MARGIN, RULES, greater
+from otshare.experiments.sweep import write_record
 from otshare.train.progress import short_task
 
 __all__ = ["ArmResults", "build_compare_report", "group_matrix", "is_compare_dir",
@@ -393,5 +394,5 @@ def build_compare_report(root: Path) -> Path:
         data = compare_sections(doc, root, plan, arms)
     (root / REPORT_FILE).write_text("\n".join(doc.lines).rstrip() + "\n")
     plan["results"] = _jsonable(data)
-    plan_path.write_text(json.dumps(plan, indent=2) + "\n")
+    write_record(plan_path, plan)
     return root / REPORT_FILE

@@ -1,0 +1,128 @@
+"""What a comparison is: its arms, its directory, its runs and its plan (no running, no report).
+
+An *arm* is a sharing rule with a reward label of the shared data, written ``RULE`` (label
+``source``) or ``RULE+LABEL`` (e.g. ``ot+relabel``); ``none`` shares nothing, so it has no label.
+
+Layout of a comparison directory::
+
+    OUT/compare.json                 the plan (tasks, groups, arms, seeds, base config), when and
+                                     where it ran, the outcomes, and the report's numbers
+    OUT/runs/<arm>-s<seed>/          one run directory per arm and seed (docs/train.md)
+    OUT/compare.md, OUT/figures/     the report
+
+``otshare compare`` (:mod:`otshare.experiments.compare`) and the beyond-the-thesis experiment
+(:mod:`otshare.experiments.beyond`) build comparisons from these definitions; the report
+(:mod:`otshare.experiments.report.compare`) reads them. This module imports neither.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+from otshare.experiments.runner import RunSpec
+
+__all__ = ["COMPARE_FILE", "PER_RUN", "RUNS_DIR", "Arm", "arm_of", "compare_specs", "config_json",
+           "make_plan", "parse_arms", "quick_sizes", "shared_settings"]
+
+COMPARE_FILE = "compare.json"
+RUNS_DIR = "runs"
+
+
+@dataclasses.dataclass(frozen=True)
+class Arm:
+    """A sharing rule and the reward label of the data it shares."""
+
+    rule: str
+    label: str = "source"
+
+    @property
+    def name(self) -> str:
+        return self.rule if self.label == "source" else f"{self.rule}+{self.label}"
+
+
+def arm_of(config: dict) -> Arm:
+    """The arm of a run from its saved config (``config.json`` as a dict)."""
+    rule = config.get("sharing", "none")
+    return Arm(rule, "source" if rule == "none" else config.get("share_reward", "source"))
+
+
+def _split(values: str | Sequence[str]) -> list[str]:
+    items = [values] if isinstance(values, str) else list(values)
+    return [x.strip() for item in items for x in str(item).split(",") if x.strip()]
+
+
+def parse_arms(rules: str | Sequence[str], labels: str | Sequence[str] = ("source",)) -> tuple[Arm, ...]:
+    """Arms from ``--rules`` (``RULE`` or ``RULE+LABEL``, comma-separated) crossed with
+    ``--share-rewards`` for the rules given without a label; ``none`` once, unlabelled.
+
+    >>> [a.name for a in parse_arms("none,full,ot+zero", "source,relabel")]
+    ['none', 'full', 'full+relabel', 'ot+zero']
+    """
+    from otshare.sharing import RULES
+    from otshare.sharing.labels import LABELS
+
+    label_list = _split(labels) or ["source"]
+    for lab in label_list:
+        if lab not in LABELS:
+            raise ValueError(f"unknown reward label {lab!r} in --share-rewards; choose from "
+                             f"{', '.join(LABELS)}")
+    arms: list[Arm] = []
+    for item in _split(rules):
+        rule, _, lab = item.partition("+")
+        if rule not in RULES:
+            raise ValueError(f"unknown sharing rule {rule!r} in --rules; choose from "
+                             f"{', '.join(RULES)} (optionally RULE+LABEL, e.g. ot+relabel)")
+        if lab and lab not in LABELS:
+            raise ValueError(f"unknown reward label {lab!r} in --rules item {item!r}; choose "
+                             f"from {', '.join(LABELS)}")
+        for label in ([lab] if lab else label_list):
+            arm = Arm(rule, "source" if rule == "none" else label)
+            if arm not in arms:
+                arms.append(arm)
+    if not arms:
+        raise ValueError("--rules is empty: give at least one rule, e.g. --rules none,full,ot")
+    return tuple(arms)
+
+
+def quick_sizes(total_steps: int, n_tasks: int, seeds: int) -> tuple[int, int]:
+    """``--quick``: a fifth of the steps (at least 600 per task) and at most 2 seeds."""
+    return max(total_steps // 5, 600 * n_tasks), min(seeds, 2)
+
+
+def compare_specs(base, arms: Sequence[Arm], seeds: Sequence[int], out: Path,
+                  prefix: str = "") -> list[RunSpec]:
+    """One run per arm and seed: ``base`` with the arm's rule, label and the seed."""
+    specs = []
+    for arm in arms:
+        for seed in seeds:
+            cfg = dataclasses.replace(base, sharing=arm.rule, share_reward=arm.label, seed=seed)
+            name = f"{prefix}{arm.name}-s{seed}"
+            specs.append(RunSpec(name, cfg, Path(out) / RUNS_DIR / name))
+    return specs
+
+
+PER_RUN = ("sharing", "share_reward", "seed")
+"""The settings each run of a comparison sets itself; every other one is the comparison's."""
+
+
+def config_json(config) -> dict:
+    """A config as ``compare.json`` stores it (tuples as lists)."""
+    from otshare.config import config_to_dict
+
+    return json.loads(json.dumps(config_to_dict(config)))
+
+
+def shared_settings(base: dict) -> dict:
+    """The settings of a stored base config that every run of the comparison shares."""
+    return {k: v for k, v in base.items() if k not in PER_RUN}
+
+
+def make_plan(base, arms: Sequence[Arm], seeds: Sequence[int], suite: str | None,
+              quick: bool) -> dict:
+    """What ``compare.json`` says the comparison is: its tasks, groups, arms, seeds, base config."""
+    return {"kind": "compare", "suite": suite, "quick": bool(quick), "tasks": list(base.tasks),
+            "groups": list(base.groups), "arms": [a.name for a in arms],
+            "seeds": sorted(seeds), "base": config_json(base)}
