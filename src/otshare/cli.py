@@ -316,22 +316,14 @@ def _command(argv: list[str]) -> str | None:
     return next((a for a in argv if a in ("train", "compare")), None)
 
 
-def _suite_default(name: str) -> TrainConfig:
-    from otshare.agents.settings import sac_setting
-    from otshare.experiments.suites import get_suite
-
-    suite = get_suite(name)
-    return TrainConfig(tasks=suite.tasks, groups=suite.groups, total_steps=suite.total_steps,
-                       eval_every=max(1, suite.steps_per_task // 20), eval_episodes=10,
-                       sac=sac_setting(suite.learner))
-
-
 def _train_default(argv: list[str]) -> TrainConfig:
     """Defaults of the train flags: the --config-file, else the --preset (train) or --suite
-    (compare), else TrainConfig(); then --learner's SAC setting."""
+    (compare), else TrainConfig(); then --learner's SAC setting. Named ones come from
+    :mod:`otshare.experiments.registry`."""
     import dataclasses as dc
 
     from otshare.config import load_config
+    from otshare.experiments import registry
 
     command = _command(argv)
     if command is None:
@@ -346,22 +338,18 @@ def _train_default(argv: list[str]) -> TrainConfig:
                              "--share-rewards and --seeds instead")
         if suite is None and "--tasks" not in argv and not {"-h", "--help"} & set(argv):
             raise ValueError("compare needs the tasks: give --tasks ID ... or --suite NAME "
-                             "(mt3, mt5, families, conflict, rooms)")
+                             f"({', '.join(registry.names('suite'))})")
     if config_file:
         default = load_config(Path(config_file))
     elif preset and command == "train":
-        from otshare.experiments.presets import get_preset
-
-        default = get_preset(preset)
+        default = registry.train_defaults("preset", preset)
     elif suite:
-        default = _suite_default(suite)
+        default = registry.train_defaults("suite", suite)
     else:
         default = TrainConfig()
     learner = _prescan(argv, "--learner")
     if learner:
-        from otshare.agents.settings import sac_setting
-
-        default = dc.replace(default, sac=sac_setting(learner))
+        default = dc.replace(default, sac=registry.learner(learner))
     return default
 
 

@@ -51,20 +51,17 @@ EVAL_EPISODES, QUICK_EVAL_EPISODES = 10, 5
 
 
 def suite_config(name: str, quick: bool = False):
-    """The base :class:`~otshare.config.TrainConfig` of a suite in this experiment."""
-    from otshare.agents.settings import sac_setting
-    from otshare.config import TrainConfig
-    from otshare.experiments.suites import get_suite
+    """The base :class:`~otshare.config.TrainConfig` of a suite in this experiment (full: the
+    suite's own defaults, :meth:`~otshare.experiments.suites.Suite.train_config`)."""
+    from otshare.experiments.registry import learner, suite
 
-    suite = get_suite(name)
-    sac = sac_setting(suite.learner)
-    per_task = suite.steps_per_task
+    entry = suite(name)
+    per_task = entry.steps_per_task
     if quick:
-        per_task = per_task // 10 + (sac.learning_starts if sac.learning_starts > 1000 else 0)
-    points = QUICK_EVAL_POINTS if quick else EVAL_POINTS
-    return TrainConfig(tasks=suite.tasks, groups=suite.groups, total_steps=per_task * len(suite.tasks),
-                       eval_every=max(1, per_task // points),
-                       eval_episodes=QUICK_EVAL_EPISODES if quick else EVAL_EPISODES, sac=sac)
+        warmup = learner(entry.learner).learning_starts
+        per_task = per_task // 10 + (warmup if warmup > 1000 else 0)
+    return entry.train_config(per_task, QUICK_EVAL_POINTS if quick else EVAL_POINTS,
+                              QUICK_EVAL_EPISODES if quick else EVAL_EPISODES)
 
 
 def _arms(entry: BeyondSuite):

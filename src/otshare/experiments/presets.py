@@ -1,7 +1,8 @@
 """Named training presets: the thesis's settings, plus a tiny one for smoke tests.
 
 A preset is a complete :class:`~otshare.config.TrainConfig`; command-line flags given with
-``--preset NAME`` override its fields.
+``--preset NAME`` override its fields. The command line finds presets through
+:mod:`otshare.experiments.registry`.
 """
 
 from __future__ import annotations
@@ -50,12 +51,12 @@ def _presets() -> dict[str, TrainConfig]:
     return presets
 
 
-PRESETS: dict[str, TrainConfig] = _presets()
+PRESETS: dict[str, TrainConfig] = dict(sorted(_presets().items()))
+"""Every preset, in name order (the order ``--preset``'s error lists them)."""
 
 
 def get_preset(name: str) -> TrainConfig:
-    if name not in PRESETS:
-        raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(sorted(PRESETS))}")
-    return PRESETS[name]
+    """The preset called ``name`` (looked up in :mod:`otshare.experiments.registry`)."""
+    from otshare.experiments.registry import preset
 
-
+    return preset(name)

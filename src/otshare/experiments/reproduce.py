@@ -51,6 +51,7 @@ __all__ = [
     "EXPERIMENTS",
     "FULL",
     "QUICK",
+    "SIZES",
     "SWEEP_FILE",
     "THESIS_PPO_SEEDS",
     "VISITATION_EPISODES",
@@ -111,6 +112,9 @@ QUICK = Sizes(
 )
 """Reduced for ``--quick`` (measured to fit 15 minutes on 2 cores, see docs/reproduce.md)."""
 
+SIZES: dict[str, Sizes] = {"full": FULL, "quick": QUICK}
+"""The sizes by name (kind ``sizes`` of :mod:`otshare.experiments.registry`)."""
+
 
 def _eval_every(total_steps: int, n_tasks: int, points: int) -> int:
     return max(1, (total_steps // n_tasks) // points)
@@ -122,15 +126,14 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
     ``toy`` has no runs (it is computed directly) and returns ``[]``.
     """
     from otshare.config import TrainConfig
-    from otshare.experiments.presets import PRESETS
+    from otshare.experiments.registry import lookup, preset
 
-    if name not in EXPERIMENTS:
-        raise ValueError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
+    lookup("experiment", name)
     if name == "beyond":
         from otshare.experiments.beyond import beyond_specs
 
         return beyond_specs(out, quick)
-    sizes = QUICK if quick else FULL
+    sizes: Sizes = lookup("sizes", "quick" if quick else "full")
     prefix = "quick-" if quick else ""
     root = Path(out) / name
     specs: list[RunSpec] = []
@@ -144,7 +147,7 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
                 specs.append(RunSpec(run, cfg, root / run,
                                      ("otshare.experiments.reproduce:visitation_post",)))
     elif name == "left-right":
-        base = PRESETS["left-right"]
+        base = preset("left-right")
         for sharing in SETUPS:
             for seed in sizes.left_right_seeds:
                 cfg = dataclasses.replace(
@@ -155,7 +158,7 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
                 specs.append(RunSpec(run, cfg, root / run))
     elif name == "multicolor":
         for k in AGENT_COUNTS:
-            base = PRESETS[f"multicolor-{k}"]
+            base = preset(f"multicolor-{k}")
             for sharing in SETUPS:
                 for seed in sizes.multicolor_seeds:
                     cfg = dataclasses.replace(

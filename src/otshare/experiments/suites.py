@@ -59,6 +59,21 @@ class Suite:
     def total_steps(self) -> int:
         return self.steps_per_task * len(self.tasks)
 
+    def train_config(self, steps_per_task: int | None = None, eval_points: int = 20,
+                     eval_episodes: int = 10):
+        """The :class:`~otshare.config.TrainConfig` that trains on this suite: its tasks, groups
+        and learner setting, ``steps_per_task`` per task (default: the suite's), evaluated
+        ``eval_points`` times per run on ``eval_episodes`` episodes. With the defaults these are
+        the defaults of ``otshare compare --suite NAME``."""
+        from otshare.config import TrainConfig
+        from otshare.experiments.registry import learner
+
+        per_task = self.steps_per_task if steps_per_task is None else steps_per_task
+        return TrainConfig(tasks=self.tasks, groups=self.groups,
+                           total_steps=per_task * len(self.tasks),
+                           eval_every=max(1, per_task // eval_points), eval_episodes=eval_episodes,
+                           sac=learner(self.learner))
+
 
 _MT3 = ("MiniGrid-LavaGapS7-v0", "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-MemoryS11-v0")
 _MC = "OTShare/MultiColorRoom-v0"
@@ -90,6 +105,7 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
 
 
 def get_suite(name: str) -> Suite:
-    if name not in SUITES:
-        raise ValueError(f"unknown suite {name!r}; choose one of {', '.join(SUITES)}")
-    return SUITES[name]
+    """The suite called ``name`` (looked up in :mod:`otshare.experiments.registry`)."""
+    from otshare.experiments.registry import suite
+
+    return suite(name)
