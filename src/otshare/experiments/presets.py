@@ -10,6 +10,7 @@ from __future__ import annotations
 from otshare.agents.ppo import PPOConfig
 from otshare.agents.sac import SACConfig
 from otshare.config import TrainConfig
+from otshare.experiments.named import pick
 
 __all__ = ["PRESETS", "get_preset", "multicolor_task_labels"]
 
@@ -56,7 +57,5 @@ PRESETS: dict[str, TrainConfig] = dict(sorted(_presets().items()))
 
 
 def get_preset(name: str) -> TrainConfig:
-    """The preset called ``name`` (looked up in :mod:`otshare.experiments.registry`)."""
-    from otshare.experiments.registry import preset
-
-    return preset(name)
+    """The preset called ``name``."""
+    return pick("preset", PRESETS, name)

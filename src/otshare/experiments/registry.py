@@ -10,8 +10,9 @@
 * ``beyond suite``: a suite's entry in the beyond-the-thesis plan
   (:class:`~otshare.experiments.beyond.BeyondSuite`).
 
-The definitions stay beside what they configure; this module only finds them, and words the one
-error for a name that does not exist: ``unknown suite 'x'; choose one of a, b, c``.
+The definitions stay beside what they configure (and look themselves up with
+:func:`otshare.experiments.named.pick`, so every miss reads ``unknown suite 'x'; choose one of
+a, b, c``); this module only finds them by kind, and nothing in the experiments imports it.
 :func:`train_defaults` is what the command line asks for the defaults of ``--preset`` and
 ``--suite``. The tables are read on first use (their modules import JAX and the agents).
 """
@@ -22,13 +23,14 @@ import dataclasses
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
+from otshare.experiments.named import pick
+
 if TYPE_CHECKING:
     from otshare.agents.sac import SACConfig
     from otshare.config import TrainConfig
     from otshare.experiments.suites import Suite
 
-__all__ = ["KINDS", "Kind", "learner", "lookup", "names", "preset", "suite", "train_defaults",
-           "unknown"]
+__all__ = ["KINDS", "Kind", "learner", "lookup", "names", "preset", "suite", "train_defaults"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,17 +99,10 @@ def names(kind: str) -> tuple[str, ...]:
     return tuple(_kind(kind).table())
 
 
-def unknown(kind: str, name: str) -> ValueError:
-    """The error for a name of ``kind`` that does not exist (one format for every kind)."""
-    return ValueError(f"unknown {kind} {name!r}; choose one of {', '.join(names(kind))}")
-
-
 def lookup(kind: str, name: str) -> Any:
-    """The configuration of ``kind`` called ``name``; ``ValueError`` (:func:`unknown`) if none."""
-    table = _kind(kind).table()
-    if name not in table:
-        raise unknown(kind, name)
-    return table[name]
+    """The configuration of ``kind`` called ``name``; ``ValueError``
+    (:func:`~otshare.experiments.named.unknown`) if there is none."""
+    return pick(kind, _kind(kind).table(), name)
 
 
 def preset(name: str) -> TrainConfig:

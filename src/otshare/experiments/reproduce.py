@@ -34,6 +34,7 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+from otshare.experiments.named import unknown
 from otshare.experiments.runner import RunSpec
 from otshare.experiments.sweep import (
     SWEEP_FILE,
@@ -126,14 +127,15 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
     ``toy`` has no runs (it is computed directly) and returns ``[]``.
     """
     from otshare.config import TrainConfig
-    from otshare.experiments.registry import lookup, preset
+    from otshare.experiments.presets import get_preset
 
-    lookup("experiment", name)
+    if name not in EXPERIMENTS:
+        raise unknown("experiment", name, EXPERIMENTS)
     if name == "beyond":
         from otshare.experiments.beyond import beyond_specs
 
         return beyond_specs(out, quick)
-    sizes: Sizes = lookup("sizes", "quick" if quick else "full")
+    sizes = SIZES["quick" if quick else "full"]
     prefix = "quick-" if quick else ""
     root = Path(out) / name
     specs: list[RunSpec] = []
@@ -147,7 +149,7 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
                 specs.append(RunSpec(run, cfg, root / run,
                                      ("otshare.experiments.reproduce:visitation_post",)))
     elif name == "left-right":
-        base = preset("left-right")
+        base = get_preset("left-right")
         for sharing in SETUPS:
             for seed in sizes.left_right_seeds:
                 cfg = dataclasses.replace(
@@ -158,7 +160,7 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
                 specs.append(RunSpec(run, cfg, root / run))
     elif name == "multicolor":
         for k in AGENT_COUNTS:
-            base = preset(f"multicolor-{k}")
+            base = get_preset(f"multicolor-{k}")
             for sharing in SETUPS:
                 for seed in sizes.multicolor_seeds:
                     cfg = dataclasses.replace(

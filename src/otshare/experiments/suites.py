@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from otshare.experiments.named import pick
+
 __all__ = ["SUITES", "Suite", "get_suite"]
 
 
@@ -65,14 +67,14 @@ class Suite:
         and learner setting, ``steps_per_task`` per task (default: the suite's), evaluated
         ``eval_points`` times per run on ``eval_episodes`` episodes. With the defaults these are
         the defaults of ``otshare compare --suite NAME``."""
+        from otshare.agents.settings import sac_setting
         from otshare.config import TrainConfig
-        from otshare.experiments.registry import learner
 
         per_task = self.steps_per_task if steps_per_task is None else steps_per_task
         return TrainConfig(tasks=self.tasks, groups=self.groups,
                            total_steps=per_task * len(self.tasks),
                            eval_every=max(1, per_task // eval_points), eval_episodes=eval_episodes,
-                           sac=learner(self.learner))
+                           sac=sac_setting(self.learner))
 
 
 _MT3 = ("MiniGrid-LavaGapS7-v0", "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-MemoryS11-v0")
@@ -105,7 +107,5 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
 
 
 def get_suite(name: str) -> Suite:
-    """The suite called ``name`` (looked up in :mod:`otshare.experiments.registry`)."""
-    from otshare.experiments.registry import suite
-
-    return suite(name)
+    """The suite called ``name``."""
+    return pick("suite", SUITES, name)
