@@ -270,7 +270,7 @@ def run_compare(args: Compare, default: TrainConfig) -> None:
 
 
 def _print_compare(report: Path) -> None:
-    """The rules' table of a comparison (with CIs) and the files it wrote, on stdout."""
+    """The arms' table of a comparison (with CIs) and the files it wrote, on stdout."""
     from rich.console import Console
     from rich.table import Table
 

@@ -78,7 +78,8 @@ VISITATION_EPISODES = 100
 """Episodes of each trained PPO policy rolled out for its heatmap (thesis Fig. 4.4: 100)."""
 
 LEFT_RIGHT_TASKS = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
-SETUPS = ("none", "full", "ot")
+THESIS_RULES = ("none", "full", "ot")
+"""The sharing rules of the thesis's SAC experiments (left-right, multicolor)."""
 AGENT_COUNTS = (2, 4, 6)
 
 
@@ -150,7 +151,7 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
                                      ("otshare.experiments.reproduce:visitation_post",)))
     elif name == "left-right":
         base = get_preset("left-right")
-        for sharing in SETUPS:
+        for sharing in THESIS_RULES:
             for seed in sizes.left_right_seeds:
                 cfg = dataclasses.replace(
                     base, sharing=sharing, seed=seed, total_steps=sizes.left_right_steps,
@@ -161,7 +162,7 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
     elif name == "multicolor":
         for k in AGENT_COUNTS:
             base = get_preset(f"multicolor-{k}")
-            for sharing in SETUPS:
+            for sharing in THESIS_RULES:
                 for seed in sizes.multicolor_seeds:
                     cfg = dataclasses.replace(
                         base, sharing=sharing, seed=seed, total_steps=sizes.multicolor_steps,

@@ -29,8 +29,8 @@ from pathlib import Path
 
 from otshare.experiments.runner import RunSpec, outcomes_table, run_all
 
-__all__ = ["SWEEP_FILE", "TIME_FORMAT", "RunOptions", "first_started", "interrupted_invocations", "now",
-           "read_record", "run_recorded", "write_record"]
+__all__ = ["SWEEP_FILE", "TIME_FORMAT", "RunOptions", "first_started", "interrupted_invocations",
+           "now", "read_record", "run_recorded", "write_record"]
 
 SWEEP_FILE = "sweep.json"
 """The record of ``otshare reproduce`` in its sweep directory (a comparison's is

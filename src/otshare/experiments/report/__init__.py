@@ -6,8 +6,8 @@ are recognised from their ``config.json``), aggregates over seeds with 95% strat
 CIs (:mod:`otshare.experiments.aggregate`), draws the figures, and puts each of the thesis's
 numbers and claims beside ours with a verdict: **reproduced**, **not reproduced** or
 **inconclusive**, by the rules written in ``docs/reproduce.md`` (and in
-:data:`~otshare.experiments.report.verdicts.RULES`). Experiments without results are reported as
-"not run". Given a single run directory it writes a short report of that run.
+:data:`~otshare.experiments.report.verdicts.VERDICT_TEXTS`). Experiments without results are
+reported as "not run". Given a single run directory it writes a short report of that run.
 
 One module per part: :mod:`.common` (loading runs, the document, curves),
 :mod:`.verdicts` (the verdict rules), :mod:`.thesis` (the thesis's experiments),
@@ -17,7 +17,7 @@ One module per part: :mod:`.common` (loading runs, the document, curves),
 from otshare.experiments.report.build import build_report
 from otshare.experiments.report.common import Run, load_runs
 from otshare.experiments.report.thesis import THESIS_TABLE_4_3, THESIS_TABLE_4_4
-from otshare.experiments.report.verdicts import RULES, Claim
+from otshare.experiments.report.verdicts import VERDICT_TEXTS, Claim
 
-__all__ = ["RULES", "THESIS_TABLE_4_3", "THESIS_TABLE_4_4", "Claim", "Run", "build_report",
-           "load_runs"]
+__all__ = ["THESIS_TABLE_4_3", "THESIS_TABLE_4_4", "VERDICT_TEXTS", "Claim", "Run",
+           "build_report", "load_runs"]

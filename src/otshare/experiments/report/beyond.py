@@ -42,7 +42,7 @@ from otshare.experiments.report.compare import (
 )
 from otshare.experiments.report.verdicts import (
     MARGIN,
-    RULES,
+    VERDICT_TEXTS,
     Claim,
     above,
     combine,
@@ -73,7 +73,7 @@ def beyond_claims(suite: str, tasks: list[str], group_ids: tuple[int, ...],
         lowest = f"ot - none, lowest task {short_task(worst[0], True)}: {worst[1].format()}"
         claims.append(Claim(suite, "ot avoids negative transfer: on no task worse than none",
                             "-", lowest, combine(parts),
-                            f"every task: {RULES['not_worse']} (margin {MARGIN})"))
+                            f"every task: {VERDICT_TEXTS['not_worse']} (margin {MARGIN})"))
     if {"ot", "full", "none"} <= has:
         gains = [t for t in range(len(tasks)) if greater(
             _diff(arms["full"].auc[:, t:t + 1], arms["none"].auc[:, t:t + 1])) == "reproduced"]
@@ -86,7 +86,7 @@ def beyond_claims(suite: str, tasks: list[str], group_ids: tuple[int, ...],
             verdict, ours = "inconclusive", "full beats none on no task"
         claims.append(Claim(suite, "ot keeps the gain: not worse than full where full beats none",
                             "-", ours, verdict,
-                            f"tasks where full > none ({RULES['greater']}): {RULES['not_worse']}"))
+                            f"tasks where full > none ({VERDICT_TEXTS['greater']}): {VERDICT_TEXTS['not_worse']}"))
     if "ot" in has and has_groups(group_ids):
         gm = group_matrix(group_ids)
         corr = np.array([rank_correlation(weight_matrix(r, tasks), gm) for r in arms["ot"].runs])
@@ -96,20 +96,20 @@ def beyond_claims(suite: str, tasks: list[str], group_ids: tuple[int, ...],
             claims.append(Claim(suite, "ot's weight matrix recovers the declared groups", "-",
                                 f"Spearman with the oracle's matrix {ci.format()} "
                                 f"(n={corr.size} seeds)", above(ci, RECOVERY),
-                                f"{RULES['above']} (threshold {RECOVERY})"))
+                                f"{VERDICT_TEXTS['above']} (threshold {RECOVERY})"))
     for base in ("cds", "oracle"):
         if {"ot", base} <= has:
             d = _diff(arms["ot"].auc, arms[base].auc)
             claims.append(Claim(suite, f"ot is not worse than {base}", "-",
                                 f"AUC ot - {base} {d.format()}", not_worse(d),
-                                f"{RULES['not_worse']} (margin {MARGIN})"))
+                                f"{VERDICT_TEXTS['not_worse']} (margin {MARGIN})"))
     for label in ("relabel", "zero"):
         for rule in ("full", "ot"):
             if {rule, f"{rule}+{label}"} <= has:
                 d = _diff(arms[f"{rule}+{label}"].auc, arms[rule].auc)
                 claims.append(Claim(suite, f"{label} labels beat source labels ({rule})", "-",
                                     f"AUC {rule}+{label} - {rule} {d.format()}", greater(d),
-                                    f"{RULES['greater']} (margin {MARGIN})"))
+                                    f"{VERDICT_TEXTS['greater']} (margin {MARGIN})"))
     return claims
 
 

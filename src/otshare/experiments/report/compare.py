@@ -1,15 +1,17 @@
-"""The report of a comparison (``otshare compare``): the rules side by side on one task set.
+"""The report of a comparison (``otshare compare``): the arms side by side on one task set.
 
+An arm is a sharing rule with the reward label of its shared data
+(:class:`~otshare.experiments.comparison.Arm`); the tables head its column "rule".
 ``compare.md`` holds, with 95% stratified bootstrap CIs over seeds (tasks are the strata):
 
-* per rule: the AUC of the evaluation return over the whole run (its mean height), the final
+* per arm: the AUC of the evaluation return over the whole run (its mean height), the final
   return (mean of the last 20% of evaluations), the wall time per run and the agent-updates per
   second of training;
 * learning curves averaged over tasks and per task;
-* pairwise verdicts between rules on the AUC, by the reproduction report's ``greater`` rule in
+* pairwise verdicts between arms on the AUC, by the reproduction report's ``greater`` rule in
   both directions (:mod:`otshare.experiments.report.verdicts`);
-* for each rule whose weight is not constant, the task x task matrix of its mean sharing weight
-  over training (a heatmap) and the weights over training; with declared groups, the rank
+* for each arm whose rule's weight is not constant, the task x task matrix of its mean sharing
+  weight over training (a heatmap) and the weights over training; with declared groups, the rank
   correlation of that matrix with the groups' (the oracle's) matrix.
 
 The same numbers go to ``compare.json`` beside the plan.
@@ -44,7 +46,7 @@ from otshare.experiments.report.common import (
     _plt,
     load_runs,
 )
-from otshare.experiments.report.verdicts import MARGIN, RULES, greater
+from otshare.experiments.report.verdicts import MARGIN, VERDICT_TEXTS, greater
 from otshare.experiments.sweep import write_record
 from otshare.train.progress import short_task
 
@@ -323,7 +325,7 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
         data["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": v}
     if pairs:
         doc.table(("pair", "AUC difference [95% CI]", "verdict"), pairs,
-                  f"pairwise: {RULES['greater']} (margin {MARGIN}), in both directions")
+                  f"pairwise: {VERDICT_TEXTS['greater']} (margin {MARGIN}), in both directions")
     weights = _plot_weights(doc, root, arms, tasks, group_ids, figure_prefix)
     if weights:
         wrows = []

@@ -31,7 +31,7 @@ from otshare.experiments.report.common import (
 )
 from otshare.experiments.report.verdicts import (
     MARGIN,
-    RULES,
+    VERDICT_TEXTS,
     SAME,
     Claim,
     combine,
@@ -42,8 +42,11 @@ from otshare.experiments.report.verdicts import (
     within,
 )
 
-SETTINGS = ("TopLeft", "TopRight", "BottomRight")
-SETUPS = ("none", "full", "ot")
+CORNERS = ("TopLeft", "TopRight", "BottomRight")
+"""The corner rooms of Sec. 4.1.2 (thesis names; the rooms of
+:data:`otshare.experiments.reproduce.CORNER_TASKS`)."""
+THESIS_RULES = ("none", "full", "ot")
+"""The sharing rules the thesis's SAC experiments compare (Figs. 4.6, 4.8), in report order."""
 # Thesis Table 4.3, seeds 456, 579, 702, 825, 948.
 THESIS_TABLE_4_3: dict[str, tuple[float, ...]] = {
     "TopLeft": (0.967, 0.974, 0.964, 0.976, 0.964),
@@ -81,7 +84,7 @@ def experiment_of(run: Run) -> str:
 
 
 def _corner(task: str) -> str | None:
-    for name in SETTINGS:
+    for name in CORNERS:
         if task == f"OTShare/EmptyRoom-{name}-v0":
             return name
     return None
@@ -149,7 +152,7 @@ def _distances(p: np.ndarray, q: np.ndarray, template, full: bool = True) -> dic
 def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
     doc.add("## PPO agents in the corner rooms (Sec. 4.1.2: Table 4.3, Figure 4.4, Table 4.4)", "")
     by = {s: sorted((r for r in runs if _corner(r.tasks[0]) == s and r.finished),
-                    key=lambda r: r.seed) for s in SETTINGS}
+                    key=lambda r: r.seed) for s in CORNERS}
     if not any(by.values()):
         doc.add("not run", "")
         return
@@ -159,9 +162,9 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
             "environment steps, evaluated on 100 episodes (sampled actions).", "")
     # Table 4.3
     ret = {s: {r.seed: _f(r.metrics[-1]["eval_return"]) for r in by[s] if r.metrics}
-           for s in SETTINGS}
+           for s in CORNERS}
     rows = []
-    for s in SETTINGS:
+    for s in CORNERS:
         rows.append([f"{s} (ours)"] + [_fmt(ret[s].get(sd, math.nan)) for sd in seeds]
                     + [_ci_str(list(ret[s].values()))])
         rows.append([f"{s} (thesis)"] + [
@@ -171,12 +174,12 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
               "Table 4.3: average reward over the evaluation episodes per agent and seed "
               "(the thesis's mean column is over all five of its seeds)")
     doc.data["table_4_3"] = ret
-    ours_all = [v for s in SETTINGS for v in ret[s].values()]
-    thesis_all = [v for s in SETTINGS for v in THESIS_TABLE_4_3[s]]
+    ours_all = [v for s in CORNERS for v in ret[s].values()]
+    thesis_all = [v for s in CORNERS for v in THESIS_TABLE_4_3[s]]
     if ours_all:
-        common = min(len(ret[s]) for s in SETTINGS if ret[s]) if all(ret.values()) else 0
+        common = min(len(ret[s]) for s in CORNERS if ret[s]) if all(ret.values()) else 0
         if common:
-            mat = np.array([[list(ret[s].values())[i] for s in SETTINGS] for i in range(common)])
+            mat = np.array([[list(ret[s].values())[i] for s in CORNERS] for i in range(common)])
         else:
             mat = np.array(ours_all)
         ci = agg.bootstrap_ci(mat, agg.iqm, N_BOOT)
@@ -184,17 +187,17 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
         doc.claims.append(Claim(
             "4.1.2 / Table 4.3", "the rooms are easy: reward approximately one across seeds",
             f"IQM {th.format()}", f"IQM {ci.format()} (n={mat.size})", within(ci, 0.9, 1.0),
-            "within [0.9, 1]: " + RULES["within"]))
+            "within [0.9, 1]: " + VERDICT_TEXTS["within"]))
         fails = sum(v < 0.1 for v in ours_all)
         n = len(ours_all)
         verdict = count_some(fails, n)
         doc.claims.append(Claim(
             "4.1.2 / Table 4.3", "in some seeds the agent fails to reach its goal (reward ~0)",
             f"{sum(v < 0.1 for v in thesis_all)} of {len(thesis_all)} agents",
-            f"{fails} of {n} agents", verdict, RULES["count"]))
+            f"{fails} of {n} agents", verdict, VERDICT_TEXTS["count"]))
     # Figure 4.4
-    vis = {s: [] for s in SETTINGS}
-    for s in SETTINGS:
+    vis = {s: [] for s in CORNERS}
+    for s in CORNERS:
         for r in by[s]:
             p = r.path / "visitation_task0.npz"
             if p.is_file():
@@ -205,7 +208,7 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
 
         ncol = max(len(v) for v in vis.values()) + 1
         fig, axes = plt.subplots(3, ncol, figsize=(2.6 * ncol, 7.5), squeeze=False)
-        for i, s in enumerate(SETTINGS):
+        for i, s in enumerate(CORNERS):
             for j in range(ncol):
                 axes[i][j].axis("off")
             for j, (sd, v) in enumerate(vis[s]):
@@ -231,9 +234,9 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
     if not all(vis.values()):
         doc.add("Table 4.4: not run (needs visitation rollouts of all three settings)", "")
         return
-    template = vis[SETTINGS[0]][0][1]
-    stacks = {s: np.stack([v.probs for _, v in vis[s]]) for s in SETTINGS}
-    mean_p = {s: stacks[s].mean(0) for s in SETTINGS}
+    template = vis[CORNERS[0]][0][1]
+    stacks = {s: np.stack([v.probs for _, v in vis[s]]) for s in CORNERS}
+    mean_p = {s: stacks[s].mean(0) for s in CORNERS}
     table = {}
     for a, b in PAIRS_4_4:
         table[(a, b)] = _distances(mean_p[a], mean_p[b], template)
@@ -258,14 +261,14 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
         return (_distances(tl, br, template, False)["WD"][0]
                 - _distances(tl, tr, template, False)["WD"][0])
 
-    ci = agg.bootstrap_groups([stacks[s][:, None] for s in SETTINGS], wd_gap, 1000)
+    ci = agg.bootstrap_groups([stacks[s][:, None] for s in CORNERS], wd_gap, 1000)
     th_gap = THESIS_TABLE_4_4[("BottomRight", "TopLeft")][0] - THESIS_TABLE_4_4[
         ("TopRight", "TopLeft")][0]
     doc.claims.append(Claim(
         "4.1.2 / Table 4.4", "expected: BottomRight is further from TopLeft than TopRight is "
         "(WD(TL,BR) - WD(TL,TR) > 0)",
         f"{th_gap:+.3f} (the printed table does not show it)", f"{ci.format()}",
-        greater(ci, 0.0), "margin 0: " + RULES["greater"]))
+        greater(ci, 0.0), "margin 0: " + VERDICT_TEXTS["greater"]))
     thesis_order = sorted([("TopLeft", "TopRight"), ("TopLeft", "BottomRight"),
                            ("TopRight", "BottomRight")],
                           key=lambda p: -(THESIS_TABLE_4_4.get(p) or THESIS_TABLE_4_4[p[::-1]])[0])
@@ -276,15 +279,15 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
 
     doc.claims.append(Claim(
         "4.1.2 / Table 4.4", "ordering of the WD between the settings",
-        fmt(thesis_order), fmt(our_order), same_order(our_order, thesis_order), RULES["order"]))
+        fmt(thesis_order), fmt(our_order), same_order(our_order, thesis_order), VERDICT_TEXTS["order"]))
     self_ok = all(table[(s, s)]["Sinkhorn 0.1"][0] < table[(s, s)]["Sinkhorn 1"][0]
-                  < table[(s, s)]["Sinkhorn 10"][0] for s in SETTINGS)
+                  < table[(s, s)]["Sinkhorn 10"][0] for s in CORNERS)
     doc.claims.append(Claim(
         "4.1.2 / Table 4.4", "Sinkhorn self-distance grows with lambda (no coincidence axiom)",
         "TR-TR 0 / 1.175 / 6.233, BR-BR 0 / 1.265 / 6.703",
         ", ".join(f"{_abbr(s)}: " + " / ".join(_fmt(table[(s, s)][f'Sinkhorn {g}'][0])
-                                               for g in ('0.1', '1', '10')) for s in SETTINGS),
-        holds(self_ok), RULES["order"]))
+                                               for g in ('0.1', '1', '10')) for s in CORNERS),
+        holds(self_ok), VERDICT_TEXTS["order"]))
     finite = all(math.isfinite(table[p]["Sinkhorn 0.1"][0]) for p in PAIRS_4_4)
     doc.claims.append(Claim(
         "4.1.2 / Table 4.4", "Sinkhorn at lambda = 0.1 is numerically unstable (NaN) for "
@@ -302,8 +305,9 @@ def _abbr(s: str) -> str:
 
 def section_left_right(doc: _Doc, root: Path, runs: list[Run]) -> None:
     doc.add("## Left and right rooms (Sec. 4.2.1, Figure 4.6)", "")
-    groups = {s: [r for r in runs if r.config.get("sharing") == s and r.finished] for s in SETUPS}
-    curves = {s: c for s in SETUPS if (c := _curve(groups[s])) is not None}
+    groups = {s: [r for r in runs if r.config.get("sharing") == s and r.finished]
+              for s in THESIS_RULES}
+    curves = {s: c for s in THESIS_RULES if (c := _curve(groups[s])) is not None}
     if not curves:
         doc.add("not run", "")
         return
@@ -316,10 +320,10 @@ def section_left_right(doc: _Doc, root: Path, runs: list[Run]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    seeds = {s: len(groups[s]) for s in SETUPS}
+    seeds = {s: len(groups[s]) for s in THESIS_RULES}
     doc.figure(path, root, f"Figure 4.6: evaluation return (mean over both tasks and "
-               f"{'/'.join(str(seeds[s]) for s in SETUPS)} seeds of none/full/ot, 95% stratified "
-               f"bootstrap CI), {int(total)} total environment steps")
+               f"{'/'.join(str(seeds[s]) for s in THESIS_RULES)} seeds of none/full/ot, 95% "
+               f"stratified bootstrap CI), {int(total)} total environment steps")
     summary = []
     for s, c in curves.items():
         final = _per_run(c, last_frac=1 / 3)
@@ -334,23 +338,23 @@ def section_left_right(doc: _Doc, root: Path, runs: list[Run]) -> None:
             "4.2.1 / Fig. 4.6", "no sharing plateaus at 0.5 (half of the runs fail)", "0.5",
             f"final {ci.format()}", within(ci, 0.35, 0.65),
             "within [0.35, 0.65], final = mean of the last third of evaluations: "
-            + RULES["within"]))
+            + VERDICT_TEXTS["within"]))
     if {"ot", "none", "full"} <= set(curves):
-        a = {s: _per_run(curves[s], total=total) for s in SETUPS}
+        a = {s: _per_run(curves[s], total=total) for s in THESIS_RULES}
         d1, d2 = _diff(a["ot"], a["none"]), _diff(a["ot"], a["full"])
         doc.claims.append(Claim(
             "4.2.1 / Fig. 4.6", "OT sharing performs better than both no sharing and full sharing",
             "higher curve", f"AUC ot-none {d1.format()}, ot-full {d2.format()}",
             combine([greater(d1), greater(d2)]),
-            "both differences: " + RULES["greater"] + f" (margin {MARGIN})"))
-        inst = {s: _instability(curves[s]) for s in SETUPS}
+            "both differences: " + VERDICT_TEXTS["greater"] + f" (margin {MARGIN})"))
+        inst = {s: _instability(curves[s]) for s in THESIS_RULES}
         d3 = _diff(inst["full"], inst["ot"])
         d4 = _diff(inst["full"], inst["none"])
         doc.claims.append(Claim(
             "4.2.1 / Fig. 4.6", "full sharing is unstable", "unstable curve",
             f"mean |change| between evaluations full-ot {d3.format()}, full-none {d4.format()}",
             combine([greater(d3, 0.0), greater(d4, 0.0)]),
-            "both differences, margin 0: " + RULES["greater"]))
+            "both differences, margin 0: " + VERDICT_TEXTS["greater"]))
 
 
 def _instability(curve: agg.Curve) -> np.ndarray:
@@ -371,7 +375,7 @@ def section_multicolor(doc: _Doc, root: Path, runs: list[Run]) -> None:
     for k in ks:
         group = [r for r in runs if len(r.tasks) == k and r.finished]
         totals[k] = float(group[0].config["total_steps"])
-        curves[k] = {s: c for s in SETUPS if (c := _curve(
+        curves[k] = {s: c for s in THESIS_RULES if (c := _curve(
             [r for r in group if r.config.get("sharing") == s])) is not None}
     plt = _plt()
     fig, axes = plt.subplots(1, len(ks), figsize=(5 * len(ks), 3.8), squeeze=False)
@@ -414,7 +418,7 @@ def section_multicolor(doc: _Doc, root: Path, runs: list[Run]) -> None:
                 f"sharing ({s}) converges faster: higher return early in training",
                 "apparent from the start (esp. few agents)",
                 f"AUC over the first third, {s}-none {d.format()}", greater(d),
-                RULES["greater"] + f" (margin {MARGIN})"))
+                VERDICT_TEXTS["greater"] + f" (margin {MARGIN})"))
         if "ot" in c:
             d = _diff(_per_run(c["ot"], last_frac=0.2), none_final)
             doc.claims.append(Claim(
@@ -422,7 +426,7 @@ def section_multicolor(doc: _Doc, root: Path, runs: list[Run]) -> None:
                 "the gap diminishes and sharing and no sharing converge to the same performance",
                 "same final performance",
                 f"final ot-none {d.format()}", within(d, -SAME, SAME),
-                f"within [-{SAME}, {SAME}], final = last 20% of evaluations: " + RULES["within"]))
+                f"within [-{SAME}, {SAME}], final = last 20% of evaluations: " + VERDICT_TEXTS["within"]))
     if len(early_adv) >= 2:
         lo_k, hi_k = min(early_adv), max(early_adv)
 
@@ -434,7 +438,7 @@ def section_multicolor(doc: _Doc, root: Path, runs: list[Run]) -> None:
             "4.2.2 / Fig. 4.8", "sharing is less effective when the number of agents increases",
             "smaller gain with more agents",
             f"early gain (ot-none AUC, first third) at {lo_k} minus at {hi_k} agents "
-            f"{ci.format()}", greater(ci), RULES["greater"] + f" (margin {MARGIN})"))
+            f"{ci.format()}", greater(ci), VERDICT_TEXTS["greater"] + f" (margin {MARGIN})"))
     section_fig_4_9(doc, root, [r for r in runs if len(r.tasks) == 2 and r.finished
                                  and r.config.get("sharing") == "ot"])
 
@@ -480,4 +484,4 @@ def section_fig_4_9(doc: _Doc, root: Path, runs: list[Run]) -> None:
         "and plateaus", "peak mid-training, lower at the end",
         f"middle third - first third {d1.format()}, middle - last third {d2.format()}; "
         f"curve maximum at step {peak:.0f}", combine([greater(d1, 0.0), greater(d2, 0.0)]),
-        "both differences, margin 0: " + RULES["greater"]))
+        "both differences, margin 0: " + VERDICT_TEXTS["greater"]))

@@ -1,7 +1,9 @@
 """The verdict rules of every report: a claim, the evidence, and reproduced / not / inconclusive.
 
 Each rule is a pure function of a confidence interval (or counts) and returns one of
-:data:`VERDICTS`; :data:`RULES` states them in words for the reports and ``docs/reproduce.md``.
+:data:`VERDICTS`; :data:`VERDICT_TEXTS` states them in words for the reports and
+``docs/reproduce.md``. (A verdict rule is not a sharing rule: those are
+:data:`otshare.sharing.RULES`.)
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ MARGIN = 0.02
 SAME = 0.1
 """Half-width of the band of returns counted as "the same performance"."""
 
-RULES: dict[str, str] = {
+VERDICT_TEXTS: dict[str, str] = {
     "greater": "claim A > B: d = A - B with its 95% CI; reproduced if CI low > 0; not reproduced "
                "if CI high < margin (no advantage beyond a negligible margin); else inconclusive",
     "within": "claim value in [lo, hi]: reproduced if the 95% CI lies inside [lo, hi]; not "
