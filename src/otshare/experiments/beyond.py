@@ -25,7 +25,12 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from otshare.experiments.comparison import COMPARE_FILE, compare_specs, make_plan, parse_arms
+from otshare.experiments.comparison import (
+    COMPARE_FILE,
+    compare_specs,
+    make_plan,
+    parse_arms,
+)
 from otshare.experiments.sweep import write_record
 
 __all__ = ["EXPERIMENT", "PLAN", "BeyondSuite", "beyond_specs", "suite_config", "write_plans"]

@@ -27,7 +27,13 @@ from otshare.experiments.comparison import (
     quick_sizes,
     shared_settings,
 )
-from otshare.experiments.sweep import RunOptions, first_started, now, read_record, run_recorded
+from otshare.experiments.sweep import (
+    RunOptions,
+    first_started,
+    now,
+    read_record,
+    run_recorded,
+)
 from otshare.provenance import command_line, machine_info
 
 __all__ = ["COMPARE_FILE", "RUNS_DIR", "Arm", "arm_of", "check_runnable", "compare",

@@ -31,8 +31,8 @@ from otshare.experiments.report.common import (
 )
 from otshare.experiments.report.verdicts import (
     MARGIN,
-    VERDICT_TEXTS,
     SAME,
+    VERDICT_TEXTS,
     Claim,
     combine,
     count_some,
