@@ -1,6 +1,6 @@
 """The beyond-the-thesis experiment: sharing across tasks that differ, with the field's baselines.
 
-``otshare reproduce --only beyond`` runs one comparison (:mod:`otshare.experiments.compare`) per
+``otshare reproduce --only beyond`` runs one comparison (:mod:`otshare.experiments.comparison`) per
 suite of :data:`PLAN`, each into ``OUT/beyond/<suite>/`` (its own ``compare.json``, runs and
 ``compare.md``), and the reproduction report judges the claims of
 :mod:`otshare.experiments.report.beyond` on them. Suites, arms, seeds, budgets and the verdict
@@ -25,6 +25,14 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from otshare.experiments.comparison import (
+    COMPARE_FILE,
+    compare_specs,
+    make_plan,
+    parse_arms,
+)
+from otshare.experiments.sweep import write_record
+
 __all__ = ["EXPERIMENT", "PLAN", "BeyondSuite", "beyond_specs", "suite_config", "write_plans"]
 
 EXPERIMENT = "beyond"
@@ -48,32 +56,26 @@ EVAL_EPISODES, QUICK_EVAL_EPISODES = 10, 5
 
 
 def suite_config(name: str, quick: bool = False):
-    """The base :class:`~otshare.config.TrainConfig` of a suite in this experiment."""
+    """The base :class:`~otshare.config.TrainConfig` of a suite in this experiment (full: the
+    suite's own defaults, :meth:`~otshare.experiments.suites.Suite.train_config`)."""
     from otshare.agents.settings import sac_setting
-    from otshare.config import TrainConfig
     from otshare.experiments.suites import get_suite
 
-    suite = get_suite(name)
-    sac = sac_setting(suite.learner)
-    per_task = suite.steps_per_task
+    entry = get_suite(name)
+    per_task = entry.steps_per_task
     if quick:
-        per_task = per_task // 10 + (sac.learning_starts if sac.learning_starts > 1000 else 0)
-    points = QUICK_EVAL_POINTS if quick else EVAL_POINTS
-    return TrainConfig(tasks=suite.tasks, groups=suite.groups, total_steps=per_task * len(suite.tasks),
-                       eval_every=max(1, per_task // points),
-                       eval_episodes=QUICK_EVAL_EPISODES if quick else EVAL_EPISODES, sac=sac)
+        warmup = sac_setting(entry.learner).learning_starts
+        per_task = per_task // 10 + (warmup if warmup > 1000 else 0)
+    return entry.train_config(per_task, QUICK_EVAL_POINTS if quick else EVAL_POINTS,
+                              QUICK_EVAL_EPISODES if quick else EVAL_EPISODES)
 
 
 def _arms(entry: BeyondSuite):
-    from otshare.experiments.compare import parse_arms
-
     return parse_arms(entry.arms)
 
 
 def beyond_specs(out: Path, quick: bool = False) -> list:
     """Every run of the experiment, suite after suite (:class:`~otshare.experiments.runner.RunSpec`)."""
-    from otshare.experiments.compare import compare_specs
-
     specs = []
     for entry in PLAN:
         seeds = range(QUICK_SEEDS if quick else entry.seeds)
@@ -86,10 +88,6 @@ def write_plans(out: Path, quick: bool, outcomes: list[dict] | None = None,
                 extra: dict | None = None) -> list[Path]:
     """Write each suite's ``compare.json`` (its plan; with the outcomes once run), so that each
     suite directory is a comparison ``otshare report`` can rebuild; return the suite dirs."""
-    import json
-
-    from otshare.experiments.compare import COMPARE_FILE, make_plan
-
     dirs = []
     for entry in PLAN:
         root = Path(out) / EXPERIMENT / entry.suite
@@ -98,6 +96,6 @@ def write_plans(out: Path, quick: bool, outcomes: list[dict] | None = None,
         plan = {**make_plan(suite_config(entry.suite, quick), _arms(entry),
                             range(QUICK_SEEDS if quick else entry.seeds), entry.suite, quick),
                 **(extra or {}), "outcomes": mine}
-        (root / COMPARE_FILE).write_text(json.dumps(plan, indent=2) + "\n")
+        write_record(root / COMPARE_FILE, plan)
         dirs.append(root)
     return dirs

@@ -19,6 +19,7 @@ its run names start with ``quick-`` and the report says QUICK in its title and e
 Layout of a sweep directory::
 
     OUT/sweep.json                       what was run, when, where, how long, the outcomes
+                                         (written by :mod:`otshare.experiments.sweep`)
     OUT/toy/table.json                   Table 4.1
     OUT/<experiment>/<run name>/         one run directory per run (see docs/train.md),
                                          plus done.json, log.txt (and visitation_task0.npz)
@@ -30,11 +31,20 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from otshare.experiments.runner import RunSpec, outcomes_table, run_all
+from otshare.experiments.named import unknown
+from otshare.experiments.runner import RunSpec
+from otshare.experiments.sweep import (
+    SWEEP_FILE,
+    RunOptions,
+    first_started,
+    interrupted_invocations,
+    now,
+    read_record,
+    run_recorded,
+)
 from otshare.provenance import command_line, machine_info
 
 __all__ = [
@@ -42,6 +52,7 @@ __all__ = [
     "EXPERIMENTS",
     "FULL",
     "QUICK",
+    "SIZES",
     "SWEEP_FILE",
     "THESIS_PPO_SEEDS",
     "VISITATION_EPISODES",
@@ -52,8 +63,6 @@ __all__ = [
 
 EXPERIMENTS: tuple[str, ...] = ("toy", "ppo-corner", "left-right", "multicolor", "beyond")
 """Experiment names, in the order they run (and appear in the report)."""
-
-SWEEP_FILE = "sweep.json"
 
 CORNER_TASKS: dict[str, str] = {
     "TopLeft": "OTShare/EmptyRoom-TopLeft-v0",
@@ -69,7 +78,8 @@ VISITATION_EPISODES = 100
 """Episodes of each trained PPO policy rolled out for its heatmap (thesis Fig. 4.4: 100)."""
 
 LEFT_RIGHT_TASKS = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
-SETUPS = ("none", "full", "ot")
+THESIS_RULES = ("none", "full", "ot")
+"""The sharing rules of the thesis's SAC experiments (left-right, multicolor)."""
 AGENT_COUNTS = (2, 4, 6)
 
 
@@ -104,6 +114,9 @@ QUICK = Sizes(
 )
 """Reduced for ``--quick`` (measured to fit 15 minutes on 2 cores, see docs/reproduce.md)."""
 
+SIZES: dict[str, Sizes] = {"full": FULL, "quick": QUICK}
+"""The sizes by name (kind ``sizes`` of :mod:`otshare.experiments.registry`)."""
+
 
 def _eval_every(total_steps: int, n_tasks: int, points: int) -> int:
     return max(1, (total_steps // n_tasks) // points)
@@ -115,15 +128,15 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
     ``toy`` has no runs (it is computed directly) and returns ``[]``.
     """
     from otshare.config import TrainConfig
-    from otshare.experiments.presets import PRESETS
+    from otshare.experiments.presets import get_preset
 
     if name not in EXPERIMENTS:
-        raise ValueError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
+        raise unknown("experiment", name, EXPERIMENTS)
     if name == "beyond":
         from otshare.experiments.beyond import beyond_specs
 
         return beyond_specs(out, quick)
-    sizes = QUICK if quick else FULL
+    sizes = SIZES["quick" if quick else "full"]
     prefix = "quick-" if quick else ""
     root = Path(out) / name
     specs: list[RunSpec] = []
@@ -137,8 +150,8 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
                 specs.append(RunSpec(run, cfg, root / run,
                                      ("otshare.experiments.reproduce:visitation_post",)))
     elif name == "left-right":
-        base = PRESETS["left-right"]
-        for sharing in SETUPS:
+        base = get_preset("left-right")
+        for sharing in THESIS_RULES:
             for seed in sizes.left_right_seeds:
                 cfg = dataclasses.replace(
                     base, sharing=sharing, seed=seed, total_steps=sizes.left_right_steps,
@@ -148,8 +161,8 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
                 specs.append(RunSpec(run, cfg, root / run))
     elif name == "multicolor":
         for k in AGENT_COUNTS:
-            base = PRESETS[f"multicolor-{k}"]
-            for sharing in SETUPS:
+            base = get_preset(f"multicolor-{k}")
+            for sharing in THESIS_RULES:
                 for seed in sizes.multicolor_seeds:
                     cfg = dataclasses.replace(
                         base, sharing=sharing, seed=seed, total_steps=sizes.multicolor_steps,
@@ -233,19 +246,17 @@ def reproduce(
 
     names = _check_only(only)
     out = Path(out)
+
+    def conflict(previous: dict) -> str | None:
+        if bool(previous.get("quick")) == bool(quick):
+            return None
+        kind = "quick" if previous.get("quick") else "full"
+        return (f"{out} holds a {kind} reproduction; use another --out for a "
+                f"{'quick' if quick else 'full'} one")
+
     sweep_path = out / SWEEP_FILE
-    previous = {}
-    if sweep_path.is_file():
-        previous = json.loads(sweep_path.read_text())
-        if bool(previous.get("quick")) != bool(quick):
-            kind = "quick" if previous.get("quick") else "full"
-            raise ValueError(
-                f"{out} holds a {kind} reproduction; use another --out for a "
-                f"{'quick' if quick else 'full'} one"
-            )
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    previous = read_record(sweep_path, conflict)
+    started = now()
     record = {
         "quick": bool(quick),
         "experiments": sorted(set(previous.get("experiments", [])) | set(names),
@@ -256,31 +267,26 @@ def reproduce(
         "workers": workers or os.cpu_count(),
         "machine": machine_info(),
         "command": command_line(),
-        # kept from the very first invocation, also when that one was killed before it finished
-        "first_started": previous.get("first_started") or previous.get("started") or started,
-        "interrupted_invocations": previous.get("interrupted_invocations", 0)
-        + (1 if previous and previous.get("finished") is None else 0),
+        "first_started": first_started(previous, started),
+        "interrupted_invocations": interrupted_invocations(previous),
     }
-    sweep_path.write_text(json.dumps({**previous, **record, "finished": None}, indent=2) + "\n")
-    if "toy" in names:
-        _toy(out)
     specs = [s for n in names for s in experiment_specs(n, out, quick)]
+
+    def before_runs() -> None:
+        if "toy" in names:
+            _toy(out)
+        if "beyond" in names:
+            from otshare.experiments.beyond import write_plans
+
+            write_plans(out, quick, extra=_suite_record(record))
+
+    written = run_recorded(sweep_path, previous, record, specs,
+                           RunOptions(backend, workers, address, progress),
+                           before_runs=before_runs, count_invocations=True)
     if "beyond" in names:
         from otshare.experiments.beyond import write_plans
 
-        write_plans(out, quick, extra=_suite_record(record))
-    outcomes = run_all(specs, backend=backend, workers=workers, address=address,
-                       progress=progress) if specs else []
-    record["wall_time_s"] = time.perf_counter() - t0
-    record["total_wall_time_s"] = previous.get("total_wall_time_s", 0.0) + record["wall_time_s"]
-    record["invocations"] = previous.get("invocations", 0) + 1
-    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    old = {o["name"]: o for o in previous.get("outcomes", [])}
-    old.update({o["name"]: o for o in outcomes_table(outcomes)})
-    record["outcomes"] = list(old.values())
-    sweep_path.write_text(json.dumps({**previous, **record}, indent=2) + "\n")
-    if "beyond" in names:
-        write_plans(out, quick, record["outcomes"], _suite_record(record))
+        write_plans(out, quick, written["outcomes"], _suite_record(written))
     return build_report(out)
 
 
