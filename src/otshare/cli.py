@@ -18,6 +18,7 @@ from typing import Annotated, Literal, Optional, Union
 import tyro
 
 from otshare import __version__
+from otshare.agents.registry import LEARNERS
 from otshare.config import TrainConfig
 
 
@@ -120,7 +121,8 @@ def run_train(args: Train, default: TrainConfig) -> None:
             return
         _INTERRUPTED_HINT[:] = [f"continue with: otshare train --resume {args.resume}"]
         out = resume(args.resume, progress=not args.quiet)
-        print(f"run finished: {out}")
+        if not args.quiet:
+            print(f"run finished: {out}")
         return
     if args.save_config is not None:
         if args.save_config.is_dir():
@@ -129,10 +131,17 @@ def run_train(args: Train, default: TrainConfig) -> None:
         print(f"config written to {args.save_config}")
         return
     out = args.out or _default_run_dir(args.config)
+    _warn(args.config.warnings())
     _INTERRUPTED_HINT[:] = [f"the last checkpoint is kept; continue with: otshare train "
                             f"--resume {out}"]
     train(args.config, out, progress=not args.quiet)
-    print(f"run finished: {out}")
+    if not args.quiet:
+        print(f"run finished: {out}")
+
+
+def _warn(lines: list[str]) -> None:
+    for line in lines:
+        print(f"otshare: warning: {line}", file=sys.stderr)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,6 +170,47 @@ def run_show_task(args: ShowTask) -> None:
     out = args.out or Path(spec.env_id.replace("/", "_") + ".png")
     path = preview(spec.env_id, args.episodes, args.seed, out, **dict(spec.kwargs))
     print(f"wrote {path}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluate:
+    """Evaluate a saved run's agents: mean return and success per task, optionally a GIF of an episode.
+
+    Episode e of task i resets with the seed the run's own evaluations used (docs/train.md), so a
+    finished run with --episodes equal to its eval_episodes plays its last evaluation's episodes.
+    """
+
+    run: tyro.conf.Positional[Path]
+    """A run directory (otshare train --out)."""
+    task: Optional[str] = None
+    """One task: its index (0, 1, ...) or its name as written in the run (default: every task)."""
+    episodes: int = 10
+    """Episodes per task."""
+    greedy: bool = False
+    """The greedy action instead of a sampled one."""
+    render: Optional[Path] = None
+    """Folder to write task<i>.gif into: the frames of each task's first episode."""
+    seed: int = 0
+    """Seed of the sampled actions."""
+    json: bool = False
+    """Print the scores as JSON."""
+
+
+def run_evaluate(args: Evaluate) -> None:
+    from otshare.train.playback import evaluate_run
+    from otshare.train.progress import short_task
+
+    scores = evaluate_run(args.run, args.task, args.episodes, args.greedy, args.render, args.seed)
+    if args.json:
+        print(json_module.dumps([{**dataclasses.asdict(s), "gif": s.gif and str(s.gif)}
+                                 for s in scores], indent=2))
+        return
+    mode = "greedy" if args.greedy else "sampled"
+    print(f"{args.run}: {args.episodes} episodes per task, {mode} actions")
+    for s in scores:
+        line = (f"  {short_task(s.task)}: return {s.mean_return:.3f} (std {s.std_return:.3f}), "
+                f"success {'-' if s.success != s.success else f'{s.success:.2f}'}")
+        print(line + (f", {s.gif}" if s.gif else ""))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -260,6 +310,7 @@ def run_compare(args: Compare, default: TrainConfig) -> None:
         steps, seeds = quick_sizes(config.total_steps, len(config.tasks), seeds)
         config = dc.replace(config, total_steps=steps,
                             eval_every=max(1, min(config.eval_every, steps // len(config.tasks) // 10)))
+    _warn([w for w in config.warnings() if not w.startswith("one task")])
     name = args.suite or "tasks"
     out = args.out or Path("runs") / f"compare-{name}-{time.strftime('%Y%m%d-%H%M%S')}"
     _INTERRUPTED_HINT[:] = [f"finished runs are kept; continue with the same command and --out {out}"]
@@ -339,6 +390,8 @@ def _train_default(argv: list[str]) -> TrainConfig:
         if suite is None and "--tasks" not in argv and not {"-h", "--help"} & set(argv):
             raise ValueError("compare needs the tasks: give --tasks ID ... or --suite NAME "
                              f"({', '.join(registry.names('suite'))})")
+    if config_file and preset:
+        raise ValueError("--preset and --config-file both give the defaults; give one of them")
     if config_file:
         default = load_config(Path(config_file))
     elif preset and command == "train":
@@ -350,10 +403,14 @@ def _train_default(argv: list[str]) -> TrainConfig:
     learner = _prescan(argv, "--learner")
     if learner:
         default = dc.replace(default, sac=registry.learner(learner))
+    algo = _prescan(argv, "--algo")
+    if algo in LEARNERS and not LEARNERS[algo].shares and _prescan(argv, "--sharing") is None:
+        default = dc.replace(default, algo=algo, sharing="none")  # it trains each task alone
     return default
 
 
-RUNNERS = {Toy: run_toy, ShowTask: run_show_task, Reproduce: run_reproduce, Report: run_report}
+RUNNERS = {Toy: run_toy, ShowTask: run_show_task, Reproduce: run_reproduce, Report: run_report,
+           Evaluate: run_evaluate}
 WITH_DEFAULT = {Train: run_train, Compare: run_compare}  # runners that take the resolved defaults
 
 
@@ -379,6 +436,7 @@ def main(argv: list[str] | None = None) -> int:
             Annotated[Train, tyro.conf.subcommand("train", default=Train(config=default))],
             Annotated[Compare, tyro.conf.subcommand("compare", default=Compare(config=default))],
             Annotated[ShowTask, tyro.conf.subcommand("show-task")],
+            Annotated[Evaluate, tyro.conf.subcommand("evaluate")],
             Annotated[Reproduce, tyro.conf.subcommand("reproduce")],
             Annotated[Report, tyro.conf.subcommand("report")],
         ]
