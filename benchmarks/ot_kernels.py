@@ -61,7 +61,7 @@ import ot
 from jax.scipy.special import logsumexp
 
 from otshare.ot import random_directions, sliced_wasserstein_sorted
-from otshare.sharing import SharingConfig, make_rule
+from otshare.sharing import OTConfig, make_rule
 from otshare.sharing.rules import rule_inputs
 from otshare.ot.kernels import (
     cost_matrix_jax,
@@ -248,8 +248,8 @@ def bench_sliced(n, d, L, *, repeats, min_time):
     xj, yj, dj = jnp.asarray(x), jnp.asarray(y), jnp.asarray(dirs)
     sw_jax = jax.jit(partial(sliced_wasserstein_jax, p=1.0))
     # The trainer's rule for a 2-task round: 2 pairs, D_self and D_share each = 4 distances.
-    rule = make_rule("ot", SharingConfig(n_projections=L))
-    rule_pool = make_rule("ot", SharingConfig(n_projections=L, direction_pool=65_536))
+    rule = make_rule("ot", OTConfig(n_projections=L))
+    rule_pool = make_rule("ot", OTConfig(n_projections=L, direction_pool=65_536))
     pairs = rule_inputs(np.stack([x, y]), np.stack([y, x]), np.stack([y, x]))
     funcs = {
         "train_rule_2pairs": lambda: rule(pairs, gen),
@@ -563,8 +563,8 @@ def main(argv=None) -> int:
     s_t = next(r for r in sliced_rows if (r["n"], r["d"], r["L"]) == (tc["n"], tc["d"], tc["L"]))
     k_t = [r for r in sink_rows if (r["n"], r["d"]) == (tc["n"], tc["d"]) and r["both_converged"]]
     k_best = min(k_t, key=lambda r: r["speedup_solver"]) if k_t else None
-    # The reg training uses: SharingConfig.sinkhorn_reg (relative to the median cost).
-    train_frac = SharingConfig().sinkhorn_reg
+    # The reg training uses: OTConfig.sinkhorn_reg (relative to the median cost).
+    train_frac = OTConfig().sinkhorn_reg
     k_train = next((r for r in k_t if r["reg_fraction_of_median_cost"] == train_frac), None)
     targets = [
         {

@@ -11,7 +11,7 @@ What is timed: rounds of the *real trainer loop*, ``otshare.train.loop.run_repla
 and nothing subtracted. For each number of tasks (2 and 6, the thesis's multi-colour tasks of
 ``otshare.experiments.presets.multicolor_task_labels``, default ``SACConfig``: batch 256, buffer
 10k, learning_starts 400) two run states are built with ``state.init_state``, one with
-``sharing="full"`` and one with ``sharing="ot"`` (default ``SharingConfig``: sliced SW_1 on the
+``sharing="full"`` and one with ``sharing="ot"`` (default ``OTConfig``: sliced SW_1 on the
 flattened observations, 50 fresh directions per update, host NumPy), identical otherwise (same
 seed). Each is first advanced past ``learning_starts`` plus a few update rounds (this compiles the
 jitted steps). Then segments of ``rounds`` rounds are run alternately for the two rules, in a random
@@ -84,7 +84,7 @@ def _config(n_tasks: int, arm: str, agent_steps: int):
 
 def rule_host_time(n_tasks: int, repeats: int) -> dict:
     """Seconds of one round's rule call: all ``n`` pairs of (256, 147) float32 batches at once."""
-    from otshare.sharing import SharingConfig, make_rule
+    from otshare.sharing import OTConfig, make_rule
     from otshare.sharing.rules import rule_inputs
 
     rng = np.random.default_rng(0)
@@ -95,7 +95,7 @@ def rule_host_time(n_tasks: int, repeats: int) -> dict:
     inputs = rule_inputs(fa, fp, fn)
     out = {}
     for name in ("full", "ot"):
-        rule = make_rule(name, SharingConfig())
+        rule = make_rule(name, OTConfig())
         rule(inputs, rng)
         ts = []
         for _ in range(repeats):
@@ -196,7 +196,7 @@ def run(quick: bool) -> dict:
         **result_header("sharing_overhead", "python benchmarks/sharing_overhead.py", quick),
         "method": "RunState.elapsed growth over segments of loop.run_replay (loop body only; the "
                   "evaluation/checkpoint at segment end excluded), full and ot interleaved",
-        "tasks": "multicolor_task_labels(n), default SACConfig and SharingConfig, share_with=random",
+        "tasks": "multicolor_task_labels(n), default SACConfig and OTConfig, share_with=random",
         "cases": cases,
         "targets": targets,
     }
@@ -273,12 +273,12 @@ def exp_batched_sliced_weights(fa, fp, fn, rng, n_projections=50, max_weight=1.0
 
 def exp_compare_rule(n_tasks: int, repeats: int = 7) -> dict:
     """EXPERIMENT: ms per round of the rule loop as ``_run`` calls it vs the batched prototype."""
-    from otshare.sharing import SharingConfig, make_rule
+    from otshare.sharing import OTConfig, make_rule
 
     rng = np.random.default_rng(0)
     b = 256
     fa, fp, fn = (rng.integers(0, 6, (n_tasks, b, 147)).astype(np.float32) for _ in range(3))
-    rule = make_rule("ot", SharingConfig())
+    rule = make_rule("ot", OTConfig())
 
     from otshare.sharing.rules import rule_inputs
 

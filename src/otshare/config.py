@@ -14,8 +14,8 @@ from typing import Any, Literal
 
 from otshare.agents.config import PPOConfig, SACConfig
 from otshare.agents.registry import LEARNERS
-from otshare.sharing import RULES, SharingConfig
-from otshare.sharing.labels import LABELS
+from otshare.sharing import RULES, OTConfig
+from otshare.sharing.labels import REWARD_LABELS
 from otshare.sharing.rules import CDSConfig
 
 __all__ = ["TaskSpec", "TrainConfig", "parse_groups", "parse_task", "config_to_dict", "config_from_dict",
@@ -141,7 +141,7 @@ class TrainConfig:
     """Also write every metrics row as TensorBoard scalars into RUN/tensorboard (pip install 'otshare[tensorboard]')."""
     share_with: Literal["random", "all"] = "random"
     """Other task j of each share update: random (one other task, uniform, each update) or all (every other task, one share update each)."""
-    ot: SharingConfig = SharingConfig()
+    ot: OTConfig = OTConfig()
     """Options of the ot rule."""
     cds: CDSConfig = CDSConfig()
     """Options of the cds rule."""
@@ -170,9 +170,9 @@ class TrainConfig:
             raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
         if self.share_with not in ("random", "all"):
             raise ValueError(f"share_with must be random or all; got {self.share_with!r}")
-        if self.share_reward not in LABELS:
+        if self.share_reward not in REWARD_LABELS:
             raise ValueError(
-                f"share_reward must be one of {', '.join(LABELS)}; got {self.share_reward!r}")
+                f"share_reward must be one of {', '.join(REWARD_LABELS)}; got {self.share_reward!r}")
         parse_groups(self.groups, self.tasks)  # raises on a bad group
         if self.share_reward == "relabel" and self.sac.n_step > 1:
             raise ValueError(

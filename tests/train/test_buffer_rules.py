@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import otshare.envs  # noqa: F401
-from otshare.sharing import RULES, SharingConfig, make_rule
+from otshare.sharing import RULES, OTConfig, make_rule
 from otshare.sharing.rules import ot_weight, rule_inputs
 from otshare.train.buffer import Transitions, add, init_buffers, sample, sample_field
 
@@ -63,7 +63,7 @@ def test_batched_sliced_rule_equals_the_per_pair_kernel():
 
     data = np.random.default_rng(3).normal(size=(3, 4, 64, 10)).astype(np.float32)
     own, own_second, shared = data[0], data[1], data[2] + 1.0
-    dec = make_rule("ot", SharingConfig(n_projections=20))(
+    dec = make_rule("ot", OTConfig(n_projections=20))(
         rule_inputs(own, own_second, shared), np.random.default_rng(7))
     theta = random_directions(20, 10, np.random.default_rng(7), dtype=np.float32)
     for i in range(4):
@@ -89,7 +89,7 @@ def _random_obs(env_id, n, seed, **kwargs):
 
 @pytest.mark.parametrize("distance", ["sliced", "sinkhorn", "exact"])
 def test_ot_rule_near_one_for_identical_tasks_and_lower_for_different(distance):
-    rule = make_rule("ot", SharingConfig(distance=distance))
+    rule = make_rule("ot", OTConfig(distance=distance))
     rng = np.random.default_rng(0)
     pool = _random_obs("OTShare/EmptyRoom-TopLeft-v0", 3000, seed=1)
     other_pool = _random_obs("OTShare/MultiColorRoom-v0", 3000, seed=2, n_goals=6)
@@ -117,7 +117,7 @@ def test_direction_pool_option_gives_unit_directions_and_a_close_estimate():
     from otshare.sharing.rules import _direction_source
 
     rng = np.random.default_rng(0)
-    draw = _direction_source(SharingConfig(n_projections=50, direction_pool=4096))
+    draw = _direction_source(OTConfig(n_projections=50, direction_pool=4096))
     theta, norms = draw(10, rng)
     assert theta.shape == (10, 50)
     np.testing.assert_allclose(np.linalg.norm(theta, axis=0), 1.0, rtol=1e-5)
@@ -126,8 +126,8 @@ def test_direction_pool_option_gives_unit_directions_and_a_close_estimate():
     # The pooled estimator averages to the fresh one (same data, many updates).
     data = np.random.default_rng(1).normal(size=(3, 1, 128, 10)).astype(np.float32)
     data[2] += 0.5
-    fresh = make_rule("ot", SharingConfig())
-    pooled = make_rule("ot", SharingConfig(direction_pool=4096))
+    fresh = make_rule("ot", OTConfig())
+    pooled = make_rule("ot", OTConfig(direction_pool=4096))
     f = np.mean([fresh(rule_inputs(*data), rng).d_share[0] for _ in range(200)])
     p = np.mean([pooled(rule_inputs(*data), rng).d_share[0] for _ in range(200)])
     assert p == pytest.approx(f, rel=0.03)
@@ -163,7 +163,7 @@ def _translated(k=2, b=64, f=5, seed=11):
 def test_ot_weight_is_clipped_at_the_configured_max_weight(max_weight, want):
     # D_self = D(X, X + 2t) is twice D_share = D(X, X + t): the weight is 2, up to max_weight
     own, near, far, _ = _translated()
-    dec = make_rule("ot", SharingConfig(max_weight=max_weight))(
+    dec = make_rule("ot", OTConfig(max_weight=max_weight))(
         rule_inputs(own, far, near), np.random.default_rng(0))
     np.testing.assert_allclose(dec.d_self / dec.d_share, 2.0, rtol=1e-4)
     np.testing.assert_allclose(dec.weight, want, rtol=1e-4)
@@ -175,7 +175,7 @@ def test_max_sliced_rule_measures_d_share_on_the_other_tasks_batch():
     from otshare.ot import max_sliced_wasserstein
 
     own, near, far, norm = _translated()
-    config = SharingConfig(distance="max_sliced", n_projections=8)
+    config = OTConfig(distance="max_sliced", n_projections=8)
     dec = make_rule("ot", config)(rule_inputs(own, near, far), np.random.default_rng(5))
     rng = np.random.default_rng(5)
     for i in range(len(own)):

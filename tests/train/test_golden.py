@@ -33,7 +33,7 @@ RENAMED: dict[str, str] = {}
 def _cases():
     from otshare.agents.config import PPOConfig, SACConfig
     from otshare.config import TrainConfig
-    from otshare.sharing import SharingConfig
+    from otshare.sharing import OTConfig
 
     rooms = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
     three = ("OTShare/EmptyRoom-TopLeft-v0", "OTShare/EmptyRoom-TopRight-v0",
@@ -46,7 +46,7 @@ def _cases():
         "sac-ot": dataclasses.replace(base, sharing="ot"),
         "sac-ot-all-3tasks": dataclasses.replace(
             base, tasks=three, total_steps=300, eval_every=50, share_with="all",
-            ot=SharingConfig(max_weight=0.8)),
+            ot=OTConfig(max_weight=0.8)),
         "sac-cds-all-3tasks": dataclasses.replace(
             base, tasks=three, total_steps=300, eval_every=50, sharing="cds", share_with="all"),
         "sac-oracle": dataclasses.replace(base, tasks=three, total_steps=300, eval_every=50,

@@ -442,7 +442,7 @@ def test_the_trainer_builds_its_rule_with_the_run_s_ot_options(tmp_path, monkeyp
     monkeypatch.setattr(loop, "make_rule",
                         lambda *a, **kw: built.append(make(*a, **kw)) or built[-1])
     config = dataclasses.replace(_config(2, sharing="ot"),
-                                 ot=sharing_rules.SharingConfig(max_weight=3.0))
+                                 ot=sharing_rules.OTConfig(max_weight=3.0))
     _run(config, tmp_path / "run")
     (rule,) = built
     x = np.random.default_rng(0).normal(size=(2, 32, 4)).astype(np.float32)

@@ -45,6 +45,7 @@ differ little (0.44 against 0.40 nats); set ``target_entropy_nats`` to use an ab
 from __future__ import annotations
 
 import math
+
 import jax
 import jax.numpy as jnp
 import optax

@@ -62,22 +62,22 @@ def parse_arms(rules: str | Sequence[str], labels: str | Sequence[str] = ("sourc
     ['none', 'full', 'full+relabel', 'ot+zero']
     """
     from otshare.sharing import RULES
-    from otshare.sharing.labels import LABELS
+    from otshare.sharing.labels import REWARD_LABELS
 
     label_list = _split(labels) or ["source"]
     for lab in label_list:
-        if lab not in LABELS:
+        if lab not in REWARD_LABELS:
             raise ValueError(f"unknown reward label {lab!r} in --share-rewards; choose from "
-                             f"{', '.join(LABELS)}")
+                             f"{', '.join(REWARD_LABELS)}")
     arms: list[Arm] = []
     for item in _split(rules):
         rule, _, lab = item.partition("+")
         if rule not in RULES:
             raise ValueError(f"unknown sharing rule {rule!r} in --rules; choose from "
                              f"{', '.join(RULES)} (optionally RULE+LABEL, e.g. ot+relabel)")
-        if lab and lab not in LABELS:
+        if lab and lab not in REWARD_LABELS:
             raise ValueError(f"unknown reward label {lab!r} in --rules item {item!r}; choose "
-                             f"from {', '.join(LABELS)}")
+                             f"from {', '.join(REWARD_LABELS)}")
         for label in ([lab] if lab else label_list):
             arm = Arm(rule, "source" if rule == "none" else label)
             if arm not in arms:

@@ -35,7 +35,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from otshare.train.run_dir import RunPaths, is_finished as run_finished, read_done
+from otshare.train.run_dir import RunPaths, read_done
+from otshare.train.run_dir import is_finished as run_finished
 
 if TYPE_CHECKING:  # the real import happens in the worker, after its thread settings
     from otshare.config import TrainConfig
@@ -260,8 +261,13 @@ class _Progress:
     def __enter__(self):
         if self.enabled:
             from rich.console import Console
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                                       TimeElapsedColumn)
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+            )
 
             self._p = Progress(TextColumn("[bold]runs[/]"), BarColumn(), MofNCompleteColumn(),
                                TimeElapsedColumn(), TextColumn("{task.fields[last]}"),

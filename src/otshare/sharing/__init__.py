@@ -35,6 +35,7 @@ from otshare.sharing.rules import (
     NEEDS,
     RULES,
     CDSConfig,
+    OTConfig,
     RuleInputs,
     ShareDecision,
     SharingConfig,
@@ -44,4 +45,4 @@ from otshare.sharing.rules import (
 )
 
 __all__ = ["DISTANCES", "NEEDS", "RULES", "CDSConfig", "RuleInputs", "ShareDecision",
-           "SharingConfig", "SharingRule", "make_rule", "rule_inputs"]
+           "OTConfig", "SharingConfig", "SharingRule", "make_rule", "rule_inputs"]

@@ -24,11 +24,12 @@ from typing import Literal, NamedTuple, Protocol
 
 import numpy as np
 
-__all__ = ["LABELS", "Relabel", "Relabelable", "ShareReward", "label_shared", "relabel_spec",
+__all__ = ["LABELS", "REWARD_LABELS", "Relabel", "Relabelable", "ShareReward", "label_shared", "relabel_spec",
            "record_info"]
 
 ShareReward = Literal["source", "zero", "relabel"]
-LABELS: tuple[str, ...] = ("source", "zero", "relabel")
+REWARD_LABELS: tuple[str, ...] = ("source", "zero", "relabel")
+LABELS = REWARD_LABELS  # the name before 0.2
 
 
 class Relabelable(Protocol):
@@ -144,7 +145,7 @@ def label_shared(
     if mode == "zero":
         return np.zeros_like(reward), terminated
     if mode != "relabel":
-        raise ValueError(f"share_reward must be one of {', '.join(LABELS)}; got {mode!r}")
+        raise ValueError(f"share_reward must be one of {', '.join(REWARD_LABELS)}; got {mode!r}")
     if relabel is None:
         raise ValueError("share_reward='relabel' needs the run's Relabel (relabel_spec)")
     new_r, new_d = np.empty_like(reward), np.empty_like(terminated)

@@ -8,13 +8,14 @@ from typing import Callable, Literal, NamedTuple
 import numpy as np
 
 # POT and otshare.ot are imported by the distances that use them, when a rule is made: the
-# command line builds SharingConfig without them (``otshare --help`` stays fast).
+# command line builds OTConfig without them (``otshare --help`` stays fast).
 
 __all__ = [
     "CDSConfig",
     "NEEDS",
     "RuleInputs",
     "ShareDecision",
+    "OTConfig",
     "SharingConfig",
     "SharingRule",
     "BatchDistance",
@@ -88,7 +89,7 @@ def rule_inputs(own, own_second, shared, receiver=None, other=None, q_own=None, 
 
 
 @dataclasses.dataclass(frozen=True)
-class SharingConfig:
+class OTConfig:
     """Options of the ``ot`` rule (thesis Algorithm 6); the rule itself is chosen by name."""
 
     distance: DistanceName = "sliced"
@@ -121,6 +122,10 @@ class SharingConfig:
             raise ValueError(f"direction_pool must be >= 0, got {self.direction_pool}")
 
 
+SharingConfig = OTConfig
+"""The name of :class:`OTConfig` before 0.2 (kept for code written against it)."""
+
+
 SharingRule = Callable[[RuleInputs, np.random.Generator], ShareDecision]
 """``rule(inputs, rng) -> ShareDecision`` for the k pairs of a round.
 
@@ -149,7 +154,7 @@ POOL_FLOATS = 1 << 24  # cap of a direction pool: 64 MiB of float32, whatever th
 
 
 def _direction_source(
-    config: SharingConfig,
+    config: OTConfig,
 ) -> Callable[[int, np.random.Generator], tuple[np.ndarray, np.ndarray]]:
     """``draw(d, rng) -> (g, norms)``: ``L`` directions as columns of ``g`` (d, L), not yet
     normalised, and their lengths (L,); ``g / norms`` is uniform on the unit sphere.
@@ -185,7 +190,7 @@ def _direction_source(
     return draw
 
 
-def _sliced(config: SharingConfig) -> BatchDistance:
+def _sliced(config: OTConfig) -> BatchDistance:
     """SW_1 by sort and match (thesis Alg. 5) for all k pairs of a round in one projection.
 
     One set of ``n_projections`` directions is used per call (per round), shared by every pair
@@ -215,7 +220,7 @@ def _sliced(config: SharingConfig) -> BatchDistance:
     return distance
 
 
-def _max_sliced(config: SharingConfig) -> BatchDistance:
+def _max_sliced(config: OTConfig) -> BatchDistance:
     from otshare.ot import max_sliced_wasserstein
 
     def pair(own, own_second, shared, rng):
@@ -229,7 +234,7 @@ def _max_sliced(config: SharingConfig) -> BatchDistance:
     return _per_pair(pair)
 
 
-def _sinkhorn(config: SharingConfig) -> BatchDistance:
+def _sinkhorn(config: OTConfig) -> BatchDistance:
     import ot
 
     from otshare.ot.kernels import sinkhorn_distance_jax
@@ -246,7 +251,7 @@ def _sinkhorn(config: SharingConfig) -> BatchDistance:
     return _per_pair(pair)
 
 
-def _exact(config: SharingConfig) -> BatchDistance:
+def _exact(config: OTConfig) -> BatchDistance:
     import ot
 
     del config
@@ -265,7 +270,7 @@ def _exact(config: SharingConfig) -> BatchDistance:
     return _per_pair(pair)
 
 
-DISTANCES: dict[str, Callable[[SharingConfig], BatchDistance]] = {
+DISTANCES: dict[str, Callable[[OTConfig], BatchDistance]] = {
     "sliced": _sliced,
     "max_sliced": _max_sliced,
     "sinkhorn": _sinkhorn,
@@ -289,7 +294,7 @@ class CDSConfig:
 class RuleOptions(NamedTuple):
     """The options of every configurable rule, handed to each rule's factory."""
 
-    ot: SharingConfig = SharingConfig()
+    ot: OTConfig = OTConfig()
     cds: CDSConfig = CDSConfig()
 
 
@@ -373,7 +378,7 @@ RULES: dict[str, Callable[[RuleOptions], SharingRule]] = {
 }
 
 
-def make_rule(name: str, ot: SharingConfig = SharingConfig(),
+def make_rule(name: str, ot: OTConfig = OTConfig(),
               cds: CDSConfig = CDSConfig()) -> SharingRule:
     """The rule function called ``name`` (a key of ``RULES``), with the options of its kind."""
     if name not in RULES:

@@ -18,7 +18,6 @@ valid ``m``-step target with ``m < n``.
 from __future__ import annotations
 
 import os
-
 from typing import NamedTuple
 
 import numpy as np

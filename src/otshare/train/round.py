@@ -150,7 +150,7 @@ class RoundContext:
     groups: np.ndarray  # (n,) group id per task
     share_reward: str
     share_with: str
-    features: str  # the ot rule's features (SharingConfig.features)
+    features: str  # the ot rule's features (OTConfig.features)
     relabel: Relabel | None
     overlap: bool  # overlap_rule() of this process
     n_actions: int
@@ -307,7 +307,7 @@ def other_tasks(n: int, mode: str, rng: np.random.Generator) -> np.ndarray:
 
 
 def feature_field(kind: str) -> str:
-    """The stored field the sharing distance is taken on (``features`` of ``SharingConfig``)."""
+    """The stored field the sharing distance is taken on (``features`` of ``OTConfig``)."""
     return "position" if kind == "position" else "obs"
 
 
