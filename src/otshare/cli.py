@@ -17,7 +17,7 @@ from typing import Annotated, Literal, Optional, Union
 
 import tyro
 
-from otshare import __version__
+from otshare import __version__, checks
 from otshare.agents.registry import LEARNERS
 from otshare.config import TrainConfig
 
@@ -124,6 +124,7 @@ def run_train(args: Train, default: TrainConfig) -> None:
         if not args.quiet:
             print(f"run finished: {out}")
         return
+    _warn(args.config.warnings())
     if args.save_config is not None:
         if args.save_config.is_dir():
             raise ValueError(f"--save-config {args.save_config} is a directory; give a file path")
@@ -131,7 +132,6 @@ def run_train(args: Train, default: TrainConfig) -> None:
         print(f"config written to {args.save_config}")
         return
     out = args.out or _default_run_dir(args.config)
-    _warn(args.config.warnings())
     _INTERRUPTED_HINT[:] = [f"the last checkpoint is kept; continue with: otshare train "
                             f"--resume {out}"]
     train(args.config, out, progress=not args.quiet)
@@ -440,13 +440,15 @@ def main(argv: list[str] | None = None) -> int:
             Annotated[Reproduce, tyro.conf.subcommand("reproduce")],
             Annotated[Report, tyro.conf.subcommand("report")],
         ]
-        args = tyro.cli(
-            commands,
-            prog="otshare",
-            description=f"otshare {__version__}: multi-task RL with experience sharing weighted by "
-            "optimal-transport distances.",
-            args=argv,
-        )
+        with checks.deferred():  # a bad nested value: our one-line error, not tyro's box
+            args = tyro.cli(
+                commands,
+                prog="otshare",
+                description=f"otshare {__version__}: multi-task RL with experience sharing "
+                "weighted by optimal-transport distances.",
+                args=argv,
+            )
+        args = checks.checked(args)
         if type(args) in WITH_DEFAULT:
             WITH_DEFAULT[type(args)](args, default)
         else:

@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 from typing import Any, Literal
 
+from otshare import checks
 from otshare.agents.config import PPOConfig, SACConfig
 from otshare.agents.registry import LEARNERS
 from otshare.sharing import RULES, OTConfig
@@ -151,6 +152,8 @@ class TrainConfig:
     """PPO hyper-parameters (thesis Table 4.2)."""
 
     def __post_init__(self) -> None:
+        if not checks.active():  # parsing the command line: checked once parsed
+            return
         if not self.tasks:
             raise ValueError("tasks is empty: give at least one task id with --tasks")
         for t in self.tasks:

@@ -10,6 +10,8 @@ import dataclasses
 import math
 from typing import Literal
 
+from otshare import checks
+
 __all__ = ["Encoder", "PPOConfig", "SACConfig"]
 
 Encoder = Literal["flat", "conv"]
@@ -57,6 +59,8 @@ class SACConfig:
     """'flat' (flatten + scale, then MLP) or 'conv' (small conv encoder for images)."""
 
     def __post_init__(self) -> None:
+        if not checks.active():  # parsing the command line: checked once parsed
+            return
         positive = ("buffer_size", "batch_size", "update_frequency", "n_step",
                     "q_lr", "policy_lr", "alpha_lr", "adam_eps", "target_network_frequency",
                     "alpha")
@@ -125,6 +129,8 @@ class PPOConfig:
     """'flat' (flatten + scale, then MLP) or 'conv' (small conv encoder for images)."""
 
     def __post_init__(self) -> None:
+        if not checks.active():  # parsing the command line: checked once parsed
+            return
         positive = ("num_steps", "update_epochs", "minibatch_size",
                     "learning_rate", "adam_eps", "clip_coef", "max_grad_norm")
         for name in positive:

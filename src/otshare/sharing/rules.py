@@ -7,6 +7,8 @@ from typing import Callable, Literal, NamedTuple
 
 import numpy as np
 
+from otshare import checks
+
 # POT and otshare.ot are imported by the distances that use them, when a rule is made: the
 # command line builds OTConfig without them (``otshare --help`` stays fast).
 
@@ -106,6 +108,8 @@ class OTConfig:
     """0: fresh sliced directions every update (thesis); N > 0: pick them from N unit vectors drawn once per run (faster)."""
 
     def __post_init__(self) -> None:
+        if not checks.active():  # parsing the command line: checked once parsed
+            return
         if self.distance not in DISTANCES:
             raise ValueError(
                 f"sharing distance must be one of {', '.join(DISTANCES)}; got {self.distance!r}"
@@ -287,6 +291,8 @@ class CDSConfig:
     """q: a shared (s, a) counts for task i iff Q_i(s, a) >= the q-quantile of Q_i on i's own batch (docs/train.md)."""
 
     def __post_init__(self) -> None:
+        if not checks.active():  # parsing the command line: checked once parsed
+            return
         if not 0.0 <= self.quantile <= 1.0:
             raise ValueError(f"cds quantile must be in [0, 1], got {self.quantile}")
 
