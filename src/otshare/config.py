@@ -19,7 +19,8 @@ from otshare.sharing import RULES, OTConfig
 from otshare.sharing.labels import REWARD_LABELS
 from otshare.sharing.rules import CDSConfig
 
-__all__ = ["TaskSpec", "TrainConfig", "parse_groups", "parse_task", "config_to_dict", "config_from_dict",
+__all__ = ["TaskSpec", "TrainConfig", "parse_groups", "parse_task", "config_json", "config_to_dict",
+           "config_from_dict",
            "save_config", "load_config"]
 
 
@@ -227,6 +228,11 @@ class TrainConfig:
 
 def config_to_dict(config: TrainConfig) -> dict:
     return dataclasses.asdict(config)
+
+
+def config_json(config: TrainConfig) -> dict:
+    """The config as ``config.json`` stores it (JSON's types: tuples as lists)."""
+    return json.loads(json.dumps(config_to_dict(config)))
 
 
 REMOVED_KEYS = {"SACConfig": {"total_timesteps"}, "PPOConfig": {"total_timesteps"}}

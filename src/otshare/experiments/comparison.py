@@ -18,7 +18,6 @@ Layout of a comparison directory::
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -109,14 +108,21 @@ PER_RUN = ("sharing", "share_reward", "seed")
 
 
 def config_json(config) -> dict:
-    """A config as ``compare.json`` stores it (tuples as lists)."""
-    from otshare.config import config_to_dict
+    """A config as ``compare.json`` stores it (tuples as lists): :func:`otshare.config.config_json`."""
+    from otshare.config import config_json as as_json
 
-    return json.loads(json.dumps(config_to_dict(config)))
+    return as_json(config)
 
 
 def shared_settings(base: dict) -> dict:
-    """The settings of a stored base config that every run of the comparison shares."""
+    """The settings of a stored base config that every run of the comparison shares, read as
+    this version reads a config (a field added since, with its default, is no difference)."""
+    from otshare.config import config_from_dict
+
+    try:
+        base = config_json(config_from_dict(base))
+    except ValueError:  # not a config this version reads: compared as stored
+        pass
     return {k: v for k, v in base.items() if k not in PER_RUN}
 
 

@@ -171,15 +171,17 @@ def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
         with _redirect_output(log):
             print(f"=== {name}: started {time.strftime('%Y-%m-%d %H:%M:%S')} pid {os.getpid()}",
                   flush=True)
-            from otshare.config import config_from_dict, config_to_dict
+            from otshare.config import config_from_dict, config_json
             from otshare.train.loop import resume, train
             from otshare.train.run_dir import mark_finished
 
             cfg = config_from_dict(config)
             paths = RunPaths(root)
             if paths.started():
-                saved = json.loads(paths.config.read_text())
-                if saved != json.loads(json.dumps(config_to_dict(cfg))):  # tuples as lists
+                # the saved config read as this version reads it: a field added since (with
+                # its default) is no difference
+                saved = config_json(config_from_dict(json.loads(paths.config.read_text())))
+                if saved != config_json(cfg):
                     raise ValueError(
                         f"{root} holds a run with a different config; remove it or choose "
                         "another output directory"
