@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from otshare import checks
-from otshare.agents.config import PPOConfig, SACConfig
+from otshare.agents.config import DQNConfig, PPOConfig, SACConfig
 from otshare.agents.registry import LEARNERS
 from otshare.sharing import RULES, OTConfig
 from otshare.sharing.labels import REWARD_LABELS
@@ -128,7 +128,7 @@ class TrainConfig:
     groups: tuple[str, ...] = ()
     """Declared task groups, each a +-separated list of tasks (index from 0 or label as in --tasks), e.g. 0+1 2+3; tasks named in none are groups of their own. Used by the oracle rule and compare's reports."""
     algo: Literal[tuple(LEARNERS)] = "sac"  # type: ignore[valid-type]  # the learner registry
-    """Learner: sac (with sharing) or ppo (each task alone, no sharing); otshare.agents.registry."""
+    """Learner: sac or dqn (with sharing), or ppo (each task alone, no sharing); otshare.agents.registry."""
     seed: int = 0
     """Seed of everything: parameters, replay sampling, environments, directions."""
     total_steps: int = 100_000
@@ -151,6 +151,8 @@ class TrainConfig:
     """Discrete-SAC hyper-parameters (thesis Table 4.5)."""
     ppo: PPOConfig = PPOConfig()
     """PPO hyper-parameters (thesis Table 4.2)."""
+    dqn: DQNConfig = DQNConfig()
+    """Double/dueling n-step DQN hyper-parameters (--algo dqn; docs/agents.md)."""
 
     def __post_init__(self) -> None:
         if not checks.active():  # parsing the command line: checked once parsed

@@ -6,8 +6,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 
-__all__ = ["Batch"]
+__all__ = ["Batch", "check_batch"]
 
 
 class Batch(NamedTuple):
@@ -33,3 +34,26 @@ class Batch(NamedTuple):
     next_obs: jax.Array
     terminated: jax.Array
     discount: jax.Array | None = None
+
+
+def check_batch(batch: Batch, weight: jax.Array, spec) -> jax.Array:
+    """The per-sample weight (B,) of ``batch`` after checking every field's shape against the
+    learner's ``spec`` (an ``EnvSpec``); ``ValueError`` naming the field."""
+    b = batch.action.shape[0] if batch.action.ndim == 1 else -1
+    expected = {
+        "obs": (b,) + spec.obs_shape,
+        "action": (b,),
+        "reward": (b,),
+        "next_obs": (b,) + spec.obs_shape,
+        "terminated": (b,),
+    }
+    if batch.discount is not None:
+        expected["discount"] = (b,)
+    for name, shape in expected.items():
+        got = tuple(getattr(batch, name).shape)
+        if b < 0 or got != shape:
+            raise ValueError(f"batch.{name} must have shape {shape} (B={b}), got {got}")
+    weight = jnp.asarray(weight, jnp.float32)
+    if weight.shape not in ((), (b,)):
+        raise ValueError(f"weight must be a scalar or have shape ({b},), got {weight.shape}")
+    return jnp.broadcast_to(weight, (b,))

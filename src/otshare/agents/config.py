@@ -12,7 +12,7 @@ from typing import Literal
 
 from otshare import checks
 
-__all__ = ["Encoder", "PPOConfig", "SACConfig"]
+__all__ = ["DQNConfig", "Encoder", "PPOConfig", "SACConfig"]
 
 Encoder = Literal["flat", "conv"]
 
@@ -149,3 +149,75 @@ class PPOConfig:
     def num_minibatches(self) -> int:
         """Minibatches per epoch, ``ceil(num_steps / minibatch_size)``."""
         return math.ceil(self.num_steps / self.minibatch_size)
+
+
+@dataclasses.dataclass(frozen=True)
+class DQNConfig:
+    """Double DQN with a dueling head and n-step returns (the Rainbow parts that need no
+    distributional head or prioritised replay); defaults as SB3's DQN where it has one."""
+
+    buffer_size: int = 100_000
+    """Replay buffer capacity (used by trainers)."""
+    batch_size: int = 64
+    """Transitions per update batch (used by trainers)."""
+    learning_starts: int = 1_000
+    """Env steps of uniformly random actions before the first update (used by trainers)."""
+    update_frequency: int = 1
+    """Env steps between updates; 1 = update every env step (used by trainers)."""
+    n_step: int = 3
+    """Rewards summed before bootstrapping, cut at episode ends (used by trainers)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    learning_rate: float = 5e-4
+    """Adam step size."""
+    adam_eps: float = 1.5e-4
+    """Adam epsilon (Rainbow's)."""
+    max_grad_norm: float = 10.0
+    """Global gradient-norm clip (SB3's DQN)."""
+    tau: float = 0.005
+    """Polyak rate of the target network (1 with target_network_frequency > 1: hard copies)."""
+    target_network_frequency: int = 1
+    """Updates between target moves."""
+    double: bool = True
+    """Double DQN: the online network picks a' and the target network values it."""
+    dueling: bool = True
+    """Dueling head: Q = V + A - mean(A)."""
+    huber: bool = True
+    """Huber loss (delta 1) on the TD error; False: squared error."""
+    epsilon_start: float = 1.0
+    """Exploration rate at the first update (after the random warm-up)."""
+    epsilon_end: float = 0.05
+    """Exploration rate after ``exploration_updates``."""
+    exploration_updates: int = 20_000
+    """Updates over which epsilon falls linearly from start to end."""
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Hidden layer widths of the Q network."""
+    encoder: Encoder = "flat"
+    """'flat' (flatten + scale, then MLP) or 'conv' (small conv encoder for images)."""
+
+    def __post_init__(self) -> None:
+        if not checks.active():  # parsing the command line: checked once parsed
+            return
+        positive = ("buffer_size", "batch_size", "update_frequency", "n_step", "learning_rate",
+                    "adam_eps", "max_grad_norm", "target_network_frequency",
+                    "exploration_updates")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"DQNConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.batch_size > self.buffer_size:
+            raise ValueError(f"DQNConfig.batch_size ({self.batch_size}) is larger than "
+                             f"buffer_size ({self.buffer_size}); lower --dqn.batch-size or "
+                             "raise --dqn.buffer-size")
+        if self.learning_starts < 0:
+            raise ValueError(f"DQNConfig.learning_starts must be >= 0, got {self.learning_starts}")
+        for name in ("gamma", "epsilon_start", "epsilon_end"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"DQNConfig.{name} must be in [0, 1], got {getattr(self, name)}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"DQNConfig.tau must be in (0, 1], got {self.tau}")
+        if self.encoder not in ("flat", "conv"):
+            raise ValueError(f"DQNConfig.encoder must be 'flat' or 'conv', got {self.encoder!r}")
+        if not self.hidden_sizes or any(h <= 0 for h in self.hidden_sizes):
+            raise ValueError(f"DQNConfig.hidden_sizes must be positive widths, got "
+                             f"{self.hidden_sizes}")
+

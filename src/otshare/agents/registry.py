@@ -41,6 +41,12 @@ def _describe_sac(hp) -> str:
             f"{hp.learning_starts} random steps first)")
 
 
+def _describe_dqn(hp) -> str:
+    parts = [p for p, on in (("double", hp.double), ("dueling", hp.dueling)) if on]
+    return (f"DQN ({' '.join(parts) or 'plain'}, n-step {hp.n_step}, buffer {hp.buffer_size}, "
+            f"batch {hp.batch_size}, {hp.learning_starts} random steps first)")
+
+
 def _describe_ppo(hp) -> str:
     return "PPO (each task alone)"
 
@@ -84,6 +90,7 @@ class Learner:
 LEARNERS: dict[str, Learner] = {
     "sac": Learner("sac", "otshare.agents.sac", "replay", _describe_sac),
     "ppo": Learner("ppo", "otshare.agents.ppo", "rollout", _describe_ppo),
+    "dqn": Learner("dqn", "otshare.agents.dqn", "replay", _describe_dqn),
 }
 """Every learner, by ``TrainConfig.algo``."""
 

@@ -51,7 +51,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from otshare.agents.batch import Batch
+from otshare.agents.batch import Batch, check_batch
 from otshare.agents.config import SACConfig
 from otshare.agents.networks import (
     EnvSpec,
@@ -330,27 +330,6 @@ def act(state: SACState, obs: jax.Array, key: jax.Array, greedy: bool | jax.Arra
 
 
 # --------------------------------------------------------------------------- the update
-def _check_batch(batch: Batch, weight: jax.Array, spec: EnvSpec) -> jax.Array:
-    b = batch.action.shape[0] if batch.action.ndim == 1 else -1
-    expected = {
-        "obs": (b,) + spec.obs_shape,
-        "action": (b,),
-        "reward": (b,),
-        "next_obs": (b,) + spec.obs_shape,
-        "terminated": (b,),
-    }
-    if batch.discount is not None:
-        expected["discount"] = (b,)
-    for name, shape in expected.items():
-        got = tuple(getattr(batch, name).shape)
-        if b < 0 or got != shape:
-            raise ValueError(f"batch.{name} must have shape {shape} (B={b}), got {got}")
-    weight = jnp.asarray(weight, jnp.float32)
-    if weight.shape not in ((), (b,)):
-        raise ValueError(f"weight must be a scalar or have shape ({b},), got {weight.shape}")
-    return jnp.broadcast_to(weight, (b,))
-
-
 def update_body(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array):
     """One discrete-SAC update on ``batch`` with per-sample ``weight`` (unjitted: :func:`update` is its
     jitted form; the trainer ``vmap``-s this body over tasks and fuses it into larger jitted steps,
@@ -380,7 +359,7 @@ def update_body(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array
     """
     del key  # exact expectations: the discrete update draws nothing (kept for the contract)
     config, spec = state.config, state.spec
-    weight = _check_batch(batch, weight, spec)
+    weight = check_batch(batch, weight, spec)
     actor_net, qf_net = _actor(spec, config), _qf(spec, config)
     actor_tx, q_tx, alpha_tx = _optimisers(config)
     alpha = jnp.exp(state.log_alpha)

@@ -1,0 +1,170 @@
+"""Double DQN with a dueling head and n-step returns (van Hasselt et al. 2016; Wang et al. 2016;
+Hessel et al. 2018 "Rainbow" for the n-step targets) in pure JAX, as a replay learner.
+
+.. math::
+
+    Q(s, \\cdot) &= V(s) + A(s, \\cdot) - \\tfrac{1}{|A|}\\sum_a A(s, a)
+        \\qquad \\text{(dueling head; plain } Q \\text{ without it)} \\\\
+    a^* &= \\arg\\max_a Q_\\theta(s', a) \\quad \\text{(double; } \\bar Q \\text{ picks without it)} \\\\
+    y &= r + \\gamma_m (1 - d)\\, \\bar Q(s', a^*) \\\\
+    L &= \\frac1B \\sum_i w_i\\, \\ell\\big(Q_\\theta(s_i, a_i) - y_i\\big)
+
+with ``r`` the discounted sum of the ``m`` rewards a buffer row holds (``m <= n_step``, cut at the
+episode's end), ``gamma_m = gamma ** m`` its discount (the batch's ``discount``; ``gamma`` for
+one-step rows), ``d`` the *terminated* flag (a time-limit truncation bootstraps), ``\\bar Q`` the
+Polyak-averaged target network and ``l`` the Huber loss (delta 1) or the squared error. ``w`` is
+the per-sample weight (1 for the agent's own batch, the sharing rule's for a shared one);
+as in :mod:`otshare.agents.sac` the loss is divided by ``B``, not by ``sum(w)``, and an update
+whose weights are all zero leaves the state unchanged.
+
+Exploration is epsilon-greedy, epsilon falling linearly from ``epsilon_start`` to
+``epsilon_end`` over ``exploration_updates`` updates (the trainer's random warm-up of
+``learning_starts`` steps comes first). ``act(..., greedy=True)`` is the argmax.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from otshare.agents.batch import Batch, check_batch
+from otshare.agents.config import DQNConfig
+from otshare.agents.networks import EnvSpec, ObsNetwork, init_network, make_network, split_batch
+
+__all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "epsilon", "init",
+           "q_values", "td_target", "update", "update_body"]
+
+METRIC_NAMES: tuple[str, ...] = ("q_loss", "q_values", "target_q", "epsilon")
+"""The metrics :func:`update` returns, in this order."""
+
+
+@struct.dataclass
+class DQNState:
+    """Everything one DQN agent learns (a pytree; ``config`` and ``spec`` are static)."""
+
+    q_params: dict
+    q_target_params: dict
+    opt_state: optax.OptState
+    step: jax.Array
+    """Number of (non-empty) updates applied."""
+    config: DQNConfig = struct.field(pytree_node=False)
+    spec: EnvSpec = struct.field(pytree_node=False)
+
+
+def _q_net(spec: EnvSpec, config: DQNConfig) -> ObsNetwork:
+    out = spec.n_actions + 1 if config.dueling else spec.n_actions
+    return make_network(spec, out, config.hidden_sizes, config.encoder)
+
+
+def _optimiser(config: DQNConfig) -> optax.GradientTransformation:
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
+                       optax.adam(config.learning_rate, eps=config.adam_eps))
+
+
+def _q(params: dict, obs: jax.Array, spec: EnvSpec, config: DQNConfig) -> jax.Array:
+    out = _q_net(spec, config).apply(params, obs)
+    if not config.dueling:
+        return out
+    value, adv = out[..., :1], out[..., 1:]
+    return value + adv - adv.mean(axis=-1, keepdims=True)
+
+
+def init(key: jax.Array, spec: EnvSpec, config: DQNConfig = DQNConfig()) -> DQNState:
+    """The Q network (target = a copy) and its optimiser state."""
+    params = init_network(_q_net(spec, config), key)
+    return DQNState(params, jax.tree.map(jnp.copy, params), _optimiser(config).init(params),
+                    jnp.zeros((), jnp.int32), config, spec)
+
+
+def epsilon(config: DQNConfig, step: jax.Array) -> jax.Array:
+    """The exploration rate after ``step`` updates (linear, then constant).
+
+    >>> float(epsilon(DQNConfig(epsilon_start=1.0, epsilon_end=0.1, exploration_updates=10), 5))
+    0.55
+    """
+    frac = jnp.clip(jnp.asarray(step, jnp.float32) / config.exploration_updates, 0.0, 1.0)
+    return config.epsilon_start + frac * (config.epsilon_end - config.epsilon_start)
+
+
+def q_values(state: DQNState, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Online ``(Q, Q)`` on a batch ``(B, *obs_shape)``, shapes (B, A): one critic, given twice
+    for the replay-learner contract (rules that need Q-values read the first)."""
+    q = _q(state.q_params, obs, state.spec, state.config)
+    return q, q
+
+
+@jax.jit
+def act(state: DQNState, obs: jax.Array, key: jax.Array, greedy: bool | jax.Array = False):
+    """Epsilon-greedy action (``greedy``: the argmax); obs of shape obs_shape or (N, *obs_shape)."""
+    batch_obs, single = split_batch(obs, state.spec)
+    q = _q(state.q_params, batch_obs, state.spec, state.config)
+    k_explore, k_action = jax.random.split(key)
+    explore = jax.random.uniform(k_explore, q.shape[:1]) < epsilon(state.config, state.step)
+    random_action = jax.random.randint(k_action, q.shape[:1], 0, state.spec.n_actions)
+    action = jnp.where(jnp.logical_and(explore, jnp.logical_not(greedy)), random_action,
+                       jnp.argmax(q, axis=-1)).astype(jnp.int32)
+    return action[0] if single else action
+
+
+def td_target(next_q_online: jax.Array, next_q_target: jax.Array, reward: jax.Array,
+              terminated: jax.Array, discount: jax.Array | float, double: bool) -> jax.Array:
+    """``r + discount (1 - d) Qbar(s', a*)``; ``a*`` from the online Q if ``double``, else from
+    the target Q (then the max of ``Qbar``). Shapes (B, A), (B, A), (B,), (B,) -> (B,).
+
+    >>> import jax.numpy as jnp
+    >>> online, target = jnp.array([[1.0, 3.0]]), jnp.array([[2.0, 0.5]])
+    >>> float(td_target(online, target, jnp.array([1.0]), jnp.array([0.0]), 0.5, True)[0])
+    1.25
+    >>> float(td_target(online, target, jnp.array([1.0]), jnp.array([0.0]), 0.5, False)[0])
+    2.0
+    """
+    pick = jnp.argmax(next_q_online if double else next_q_target, axis=-1)
+    value = jnp.take_along_axis(next_q_target, pick[:, None], axis=-1)[:, 0]
+    return reward + discount * (1.0 - terminated) * value
+
+
+def update_body(state: DQNState, batch: Batch, weight: jax.Array, key: jax.Array):
+    """One update on ``batch`` with per-sample ``weight`` (unjitted; :func:`update` is its jitted
+    form; the trainer ``vmap``-s this body over tasks). Returns the new state and the metrics
+    :data:`METRIC_NAMES`: ``q_loss`` (the weighted loss), ``q_values`` (mean Q(s, a)),
+    ``target_q`` (mean target), ``epsilon`` (before the update). An all-zero ``weight`` returns
+    ``state`` unchanged."""
+    del key  # the update draws nothing
+    config, spec = state.config, state.spec
+    weight = check_batch(batch, weight, spec)
+    reward = batch.reward.astype(jnp.float32)
+    terminated = batch.terminated.astype(jnp.float32)
+    discount = config.gamma if batch.discount is None else batch.discount.astype(jnp.float32)
+    next_online = _q(state.q_params, batch.next_obs, spec, config)
+    next_target = _q(state.q_target_params, batch.next_obs, spec, config)
+    target = jax.lax.stop_gradient(
+        td_target(next_online, next_target, reward, terminated, discount, config.double))
+
+    def loss_fn(params):
+        q = _q(params, batch.obs, spec, config)
+        q_a = jnp.take_along_axis(q, batch.action[:, None], axis=-1)[:, 0]
+        err = q_a - target
+        per_sample = optax.huber_loss(err, delta=1.0) if config.huber else 0.5 * err ** 2
+        return jnp.mean(weight * per_sample), q_a
+
+    (loss, q_a), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.q_params)
+    updates, opt_state = _optimiser(config).update(grads, state.opt_state, state.q_params)
+    params = optax.apply_updates(state.q_params, updates)
+    step = state.step + 1
+    move = (step % config.target_network_frequency) == 0
+    target_params = jax.tree.map(
+        lambda new, old: jnp.where(move, new, old),
+        optax.incremental_update(params, state.q_target_params, config.tau),
+        state.q_target_params)
+    new_state = state.replace(q_params=params, q_target_params=target_params,
+                              opt_state=opt_state, step=step)
+    active = jnp.any(weight != 0)
+    new_state = jax.tree.map(lambda new, old: jnp.where(active, new, old), new_state, state)
+    metrics = {"q_loss": loss, "q_values": jnp.mean(q_a), "target_q": jnp.mean(target),
+               "epsilon": epsilon(config, state.step)}
+    return new_state, metrics
+
+
+update = jax.jit(update_body)

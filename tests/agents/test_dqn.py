@@ -1,0 +1,133 @@
+"""Double/dueling n-step DQN: the target and loss against a recomputation, per-sample weights,
+the zero-weight no-op, exploration, and a run of the trainer with it (the learner registry)."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+from otshare.agents import dqn
+from otshare.agents.batch import Batch
+from otshare.agents.networks import EnvSpec
+
+SPEC = EnvSpec(obs_shape=(4,), n_actions=3, obs_kind="vector", obs_scale=(1.0,))
+CFG = dqn.DQNConfig(hidden_sizes=(8,), batch_size=5, buffer_size=10, tau=0.5)
+
+
+def _batch(seed=0, b=5, discount=True):
+    rng = np.random.default_rng(seed)
+    return Batch(rng.normal(size=(b, 4)).astype(np.float32), rng.integers(0, 3, b).astype(np.int32),
+                 rng.normal(size=b).astype(np.float32), rng.normal(size=(b, 4)).astype(np.float32),
+                 (rng.random(b) < 0.3).astype(np.float32),
+                 (0.9 ** rng.integers(1, 4, b)).astype(np.float32) if discount else None)
+
+
+def _warm(config=CFG):
+    state = dqn.init(jax.random.key(0), SPEC, config)
+    for s in range(3):  # online and target networks apart
+        state, _ = dqn.update(state, _batch(10 + s), np.ones(5, np.float32), jax.random.key(0))
+    return state
+
+
+@pytest.mark.parametrize("double", [True, False])
+@pytest.mark.parametrize("dueling", [True, False])
+@pytest.mark.parametrize("huber", [True, False])
+def test_loss_and_target_match_a_float64_recomputation(double, dueling, huber):
+    config = dataclasses.replace(CFG, double=double, dueling=dueling, huber=huber)
+    state = _warm(config)
+    batch, w = _batch(1), np.array([1.0, 0.5, 0.0, 2.0, 1.0], np.float32)
+
+    def q(params, obs):  # the network by hand: Dense-relu-Dense (+ dueling combination)
+        p = jax.tree.map(lambda x: np.asarray(x, np.float64), params)["params"]["MLP_0"]
+        h = np.maximum(np.asarray(obs, np.float64) @ p["Dense_0"]["kernel"] + p["Dense_0"]["bias"], 0)
+        out = h @ p["Dense_1"]["kernel"] + p["Dense_1"]["bias"]
+        if not dueling:
+            return out
+        return out[:, :1] + out[:, 1:] - out[:, 1:].mean(axis=1, keepdims=True)
+
+    nxt_online, nxt_target = q(state.q_params, batch.next_obs), q(state.q_target_params, batch.next_obs)
+    pick = np.argmax(nxt_online if double else nxt_target, axis=1)
+    y = batch.reward + batch.discount * (1 - batch.terminated) * nxt_target[np.arange(5), pick]
+    err = q(state.q_params, batch.obs)[np.arange(5), batch.action] - y
+    per = np.where(np.abs(err) <= 1, 0.5 * err ** 2, np.abs(err) - 0.5) if huber else 0.5 * err ** 2
+    _, metrics = dqn.update(state, batch, w, jax.random.key(0))
+    assert float(metrics["q_loss"]) == pytest.approx(np.mean(w * per), rel=1e-5)
+    assert float(metrics["target_q"]) == pytest.approx(np.mean(y), rel=1e-5, abs=1e-6)
+
+
+def test_the_weight_scales_the_gradient_per_sample():
+    state, batch = _warm(), _batch(2)
+    grads = {}
+    for name, w in {"half": np.full(5, 0.5), "one": np.ones(5), "first": np.eye(5)[0]}.items():
+        g = jax.grad(lambda p, w=w: _loss(state, p, batch, w))(state.q_params)
+        grads[name] = jax.tree.leaves(g)
+    for a, b in zip(grads["half"], grads["one"]):
+        np.testing.assert_allclose(a, 0.5 * b, rtol=1e-5, atol=1e-7)
+    assert not all(np.allclose(a, b) for a, b in zip(grads["first"], grads["one"]))
+
+
+def _loss(state, params, batch, w):
+    """The Huber loss of the update at ``params`` (targets from ``state``), written again."""
+    swapped = state.replace(q_params=params)
+    q_a = jnp.take_along_axis(dqn.q_values(swapped, batch.obs)[0], batch.action[:, None], -1)[:, 0]
+    nxt = dqn.td_target(dqn.q_values(state, batch.next_obs)[0],
+                        dqn._q(state.q_target_params, batch.next_obs, SPEC, state.config),
+                        batch.reward, batch.terminated, batch.discount, True)
+    return jnp.mean(jnp.asarray(w, jnp.float32) * optax.huber_loss(q_a - nxt, delta=1.0))
+
+
+def test_the_update_takes_one_clipped_adam_step_on_that_loss():
+    state, batch, w = _warm(), _batch(3), np.ones(5, np.float32)
+    grads = jax.grad(lambda p: _loss(state, p, batch, w))(state.q_params)
+    tx = optax.chain(optax.clip_by_global_norm(CFG.max_grad_norm),
+                     optax.adam(CFG.learning_rate, eps=CFG.adam_eps))
+    updates, _ = tx.update(grads, state.opt_state, state.q_params)
+    want = optax.apply_updates(state.q_params, updates)
+    got, _ = dqn.update(state, batch, w, jax.random.key(0))
+    for a, b in zip(jax.tree.leaves(got.q_params), jax.tree.leaves(want)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    # Polyak target: (1 - tau) old + tau new
+    for t_new, t_old, p in zip(jax.tree.leaves(got.q_target_params),
+                               jax.tree.leaves(state.q_target_params), jax.tree.leaves(want)):
+        np.testing.assert_allclose(t_new, 0.5 * t_old + 0.5 * p, rtol=1e-5, atol=1e-6)
+
+
+def test_an_all_zero_weight_is_a_no_op():
+    state = _warm()
+    new, _ = dqn.update(state, _batch(4), np.zeros(5, np.float32), jax.random.key(0))
+    for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(state)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_exploration_falls_linearly_and_greedy_is_the_argmax():
+    config = dataclasses.replace(CFG, epsilon_start=1.0, epsilon_end=0.0, exploration_updates=4)
+    state = dqn.init(jax.random.key(0), SPEC, config)
+    obs = np.random.default_rng(0).normal(size=(2000, 4)).astype(np.float32)
+    best = np.argmax(np.asarray(dqn.q_values(state, obs)[0]), axis=1)
+    sampled = np.asarray(dqn.act(state, obs, jax.random.key(1), False))
+    assert 0.25 < np.mean(sampled == best) < 0.42  # epsilon 1: uniform over 3 actions
+    np.testing.assert_array_equal(np.asarray(dqn.act(state, obs, jax.random.key(1), True)), best)
+    state = state.replace(step=jnp.asarray(2))
+    assert float(dqn.epsilon(config, state.step)) == pytest.approx(0.5)
+    state = state.replace(step=jnp.asarray(10))
+    np.testing.assert_array_equal(np.asarray(dqn.act(state, obs, jax.random.key(1), False)), best)
+
+
+@pytest.mark.slow
+def test_the_trainer_runs_dqn_through_the_registry_and_it_shares(tmp_path):
+    from otshare.config import TrainConfig
+    from otshare.train import train
+    from otshare.train.run_dir import read_rows
+
+    config = TrainConfig(tasks=("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"), algo="dqn",
+                         sharing="full", total_steps=400, eval_every=100, eval_episodes=1,
+                         dqn=dqn.DQNConfig(buffer_size=300, batch_size=16, learning_starts=40,
+                                           exploration_updates=100))
+    train(config, tmp_path / "run", progress=False)
+    rows = read_rows(tmp_path / "run" / "metrics.csv")
+    assert len(rows) == 4 and set(dqn.METRIC_NAMES) <= set(rows[0])
+    assert all(float(r["share_weight"]) == 1.0 for r in rows)
+    assert float(rows[-1]["epsilon"]) < 1.0
