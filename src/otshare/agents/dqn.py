@@ -81,7 +81,8 @@ def init(key: jax.Array, spec: EnvSpec, config: DQNConfig = DQNConfig()) -> DQNS
 def epsilon(config: DQNConfig, step: jax.Array) -> jax.Array:
     """The exploration rate after ``step`` updates (linear, then constant).
 
-    >>> float(epsilon(DQNConfig(epsilon_start=1.0, epsilon_end=0.1, exploration_updates=10), 5))
+    >>> round(float(epsilon(DQNConfig(epsilon_start=1.0, epsilon_end=0.1,
+    ...                                   exploration_updates=10), 5)), 6)
     0.55
     """
     frac = jnp.clip(jnp.asarray(step, jnp.float32) / config.exploration_updates, 0.0, 1.0)
