@@ -6,7 +6,6 @@ import shutil
 import signal
 import struct
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -14,11 +13,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["train", "--preset", "tiny"]
-
-
-def otshare(*args, cwd=None, timeout=600):
-    return subprocess.run([sys.executable, "-m", "otshare.cli", *args], capture_output=True,
-                          text=True, timeout=timeout, cwd=cwd)
 
 
 def one_line_error(proc, needle):
@@ -29,7 +23,7 @@ def one_line_error(proc, needle):
 
 
 @pytest.fixture(scope="module")
-def finished_run(tmp_path_factory):
+def finished_run(tmp_path_factory, otshare):
     out = tmp_path_factory.mktemp("ux") / "run"
     proc = otshare(*TINY, "--out", str(out))
     assert proc.returncode == 0, proc.stderr
@@ -60,20 +54,18 @@ def test_one_budget_and_no_constant_columns(finished_run):
     assert "weight_mean" not in header and "share_weight" in header
 
 
-def test_success_is_not_reported_for_a_task_without_a_goal(tmp_path):
+def test_success_is_not_reported_for_a_task_without_a_goal(tmp_path, otshare, read_rows):
     out = tmp_path / "cartpole"
     proc = otshare("train", "--tasks", "CartPole-v1", "CartPole-v1", "--total-steps", "200",
                    "--eval-every", "50", "--eval-episodes", "2", "--sac.learning-starts", "20",
                    "--sac.batch-size", "16", "--out", str(out), "--quiet")
     assert proc.returncode == 0, proc.stderr
-    import csv
-
-    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    rows = read_rows(out / "metrics.csv")
     assert rows and all(r["eval_success"] == "nan" for r in rows)
     assert all(float(r["eval_return"]) > 0 for r in rows)  # the pole stood for a while
 
 
-def test_tensorboard_scalars(tmp_path):
+def test_tensorboard_scalars(tmp_path, otshare):
     pytest.importorskip("tensorboardX")
     from tensorboardX.proto import event_pb2
 
@@ -96,7 +88,7 @@ def test_tensorboard_scalars(tmp_path):
 
 
 # --------------------------------------------------------------------------- errors, and nothing half-made
-def test_version():
+def test_version(otshare):
     proc = otshare("--version")
     assert proc.returncode == 0 and proc.stdout.startswith("otshare 0.")
 
@@ -107,7 +99,7 @@ def test_version():
     ('{"total_steps": "abc"}', "total_steps must be an integer, got 'abc'"),
     ("{not json", "is not valid JSON"),
 ])
-def test_bad_config_files(content, needle, tmp_path):
+def test_bad_config_files(content, needle, tmp_path, otshare):
     cfg = tmp_path / "c.json"
     cfg.write_text(content)
     proc = otshare("train", "--config-file", str(cfg), "--out", str(tmp_path / "run"))
@@ -116,7 +108,7 @@ def test_bad_config_files(content, needle, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.json"]
 
 
-def test_out_on_a_file(tmp_path):
+def test_out_on_a_file(tmp_path, otshare):
     f = tmp_path / "afile"
     f.write_text("x")
     one_line_error(otshare(*TINY, "--out", str(f)), "is a file; give a directory")
@@ -125,14 +117,14 @@ def test_out_on_a_file(tmp_path):
 
 @pytest.mark.parametrize("tasks", [["OTShare/Nope-v0"],
                                    ["OTShare/Room-Left-v0", "MiniGrid-Empty-5x5-v0"]])
-def test_a_refused_run_leaves_no_folder(tasks, tmp_path):
+def test_a_refused_run_leaves_no_folder(tasks, tmp_path, otshare):
     out = tmp_path / "never"
     proc = otshare(*TINY, "--tasks", *tasks, "--out", str(out))
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert not out.exists()
 
 
-def test_resume_a_finished_run_says_so(finished_run):
+def test_resume_a_finished_run_says_so(finished_run, otshare):
     out, _ = finished_run
     proc = otshare("train", "--resume", str(out))
     assert proc.returncode == 0
@@ -140,7 +132,7 @@ def test_resume_a_finished_run_says_so(finished_run):
     one_line_error(otshare(*TINY, "--out", str(out)), "already holds a finished run")
 
 
-def test_resume_on_a_damaged_checkpoint_or_config(finished_run, tmp_path):
+def test_resume_on_a_damaged_checkpoint_or_config(finished_run, tmp_path, otshare):
     out, _ = finished_run
     run = tmp_path / "run"
     shutil.copytree(out, run)
@@ -155,11 +147,10 @@ def test_resume_on_a_damaged_checkpoint_or_config(finished_run, tmp_path):
     one_line_error(otshare("train", "--resume", str(run)), f"{run / 'config.json'} is damaged")
 
 
-def test_ctrl_c_names_the_resume_command(tmp_path):
+def test_ctrl_c_names_the_resume_command(tmp_path, otshare):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "otshare.cli", *TINY, "--total-steps",
-                             "4000", "--out", str(out), "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = otshare.popen(*TINY, "--total-steps", "4000", "--out", str(out), "--quiet",
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 240
     while time.time() < deadline and not (out / "checkpoint.pkl").exists():
         time.sleep(0.05)
@@ -170,7 +161,7 @@ def test_ctrl_c_names_the_resume_command(tmp_path):
 
 
 # --------------------------------------------------------------------------- smaller
-def test_show_task_takes_stock_minigrid_ids(tmp_path):
+def test_show_task_takes_stock_minigrid_ids(tmp_path, otshare):
     png = tmp_path / "lava.png"
     proc = otshare("show-task", "MiniGrid-LavaGapS7-v0", "--episodes", "1", "--out", str(png))
     assert proc.returncode == 0, proc.stderr
@@ -196,11 +187,11 @@ def test_load_policy_drives_a_raw_minigrid_env(finished_run):
         policy({"direction": 0})
 
 
-def test_the_command_line_starts_without_the_heavy_libraries():
+def test_the_command_line_starts_without_the_heavy_libraries(otshare):
     code = ("import sys, otshare.cli; from otshare.cli import main; "
             "heavy = [m for m in ('jax', 'ot', 'matplotlib', 'ray', 'flax', 'torch') "
             "if m in sys.modules]; print(heavy)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    out = otshare.python("-c", code)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
 

@@ -3,8 +3,6 @@
 import dataclasses
 import importlib.util
 import pickle
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -42,10 +40,9 @@ def test_label_rates_of_a_relabel_run(tmp_path):
     assert rates[0, 1, 0] == np.mean(buffers.data.reward[1, :int(buffers.size)] > 0)
 
 
-def test_label_rates_refuses_a_run_without_relabel_records(tmp_path):
+def test_label_rates_refuses_a_run_without_relabel_records(tmp_path, otshare):
     train(dataclasses.replace(get_preset("tiny"), total_steps=200), tmp_path / "run",
           progress=False)
-    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "label_rates.py"),
-                           str(tmp_path / "run")], capture_output=True, text=True)
+    proc = otshare.python(ROOT / "scripts" / "label_rates.py", tmp_path / "run")
     assert proc.returncode == 1 and "give a relabel run" in proc.stderr
     assert "Traceback" not in proc.stderr

@@ -1,10 +1,7 @@
 """`otshare compare` end to end on a tiny task set, its report rebuilt by `otshare report`, its
 bad inputs; the beyond-the-thesis claims on a synthetic fixture."""
 
-import csv
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -19,13 +16,8 @@ TINY = ["--tasks", "OTShare/Room-Left-v0", "OTShare/Room-Right-v0", "--total-ste
         "--sac.batch-size", "16", "--sac.buffer-size", "300"]
 
 
-def otshare(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "otshare.cli", *args], capture_output=True,
-                          text=True, timeout=timeout)
-
-
 @pytest.fixture(scope="module")
-def tiny_compare(tmp_path_factory):
+def tiny_compare(tmp_path_factory, otshare):
     out = tmp_path_factory.mktemp("cmp") / "c"
     proc = otshare("compare", *TINY, "--groups", "0+1", "--rules", "none,ot,oracle,cds",
                    "--seeds", "2", "--out", str(out), "--workers", "2", "--quiet")
@@ -56,7 +48,7 @@ def test_compare_writes_report_json_and_figures(tiny_compare):
     assert np.nanmean(np.array(res["weights"]["oracle"]["matrix"], float)) == 1.0
 
 
-def test_report_rebuilds_a_comparison(tiny_compare, tmp_path):
+def test_report_rebuilds_a_comparison(tiny_compare, tmp_path, otshare):
     import shutil
 
     out, _ = tiny_compare
@@ -71,7 +63,7 @@ def test_report_rebuilds_a_comparison(tiny_compare, tmp_path):
     assert json.loads((copy / "compare.json").read_text())["results"] == before
 
 
-def test_compare_again_skips_finished_runs(tiny_compare):
+def test_compare_again_skips_finished_runs(tiny_compare, otshare):
     out, _ = tiny_compare
     proc = otshare("compare", *TINY, "--groups", "0+1", "--rules", "none,ot", "--seeds", "2",
                    "--out", str(out), "--workers", "2")
@@ -93,7 +85,7 @@ def test_compare_again_skips_finished_runs(tiny_compare):
     (["--seed=1"], "compare sets --seed per run"),
     (["--seeds", "0"], "--seeds must be"),
 ])
-def test_bad_compare_input_is_one_line_and_writes_nothing(args, message, tmp_path):
+def test_bad_compare_input_is_one_line_and_writes_nothing(args, message, tmp_path, otshare):
     out = tmp_path / "never"
     proc = otshare("compare", *TINY, *args, "--out", str(out))
     assert proc.returncode == 2, proc.stderr
@@ -102,7 +94,7 @@ def test_bad_compare_input_is_one_line_and_writes_nothing(args, message, tmp_pat
     assert not out.exists()
 
 
-def test_compare_needs_tasks_or_a_suite(tmp_path):
+def test_compare_needs_tasks_or_a_suite(tmp_path, otshare):
     proc = otshare("compare", "--out", str(tmp_path / "x"))
     assert proc.returncode == 2 and "give --tasks ID ... or --suite NAME" in proc.stderr
     helped = otshare("compare", "--help")
@@ -130,32 +122,20 @@ def test_every_arm_and_seed_has_its_own_run_folder(tmp_path):
 
 
 # --------------------------------------------------------------------------- beyond claims
-def _fake_run(root, name, tasks, sharing, label, seed, curves, weights=None):
-    d = root / "runs" / name
-    d.mkdir(parents=True)
+def _fake_run(write_run, root, name, tasks, sharing, label, seed, curves, weights=None):
     cfg = TrainConfig(tasks=tasks, sharing="none", seed=seed, total_steps=100 * len(tasks))
     cfg = {**config_to_dict(cfg), "sharing": sharing, "share_reward": label}
-    (d / "config.json").write_text(json.dumps(cfg))
     steps = np.arange(1, 11) * 10
-    with (d / "metrics.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, ["task", "task_index", "agent_step", "total_step", "eval_return",
-                                "wall_time_s"])
-        w.writeheader()
-        for k, s in enumerate(steps):
-            for i, t in enumerate(tasks):
-                w.writerow({"task": t, "task_index": i, "agent_step": s,
-                            "total_step": s * len(tasks), "eval_return": curves[i][k],
-                            "wall_time_s": 1.0})
-    with (d / "sharing.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, ["total_step", "task", "other", "share_weight", "updates"])
-        w.writeheader()
-        for (i, j), v in (weights or {}).items():
-            w.writerow({"total_step": 100, "task": tasks[i], "other": tasks[j],
-                        "share_weight": v, "updates": 10})
-    (d / "done.json").write_text("{}")
+    metrics = [{"task": t, "task_index": i, "agent_step": s, "total_step": s * len(tasks),
+                "eval_return": curves[i][k], "wall_time_s": 1.0}
+               for k, s in enumerate(steps) for i, t in enumerate(tasks)]
+    sharing_rows = [{"total_step": 100, "task": tasks[i], "other": tasks[j], "share_weight": v,
+                     "updates": 10} for (i, j), v in (weights or {}).items()]
+    write_run(root / "runs" / name, cfg, metrics, sharing=sharing_rows,
+              sharing_columns=["total_step", "task", "other", "share_weight", "updates"])
 
 
-def test_beyond_claims_follow_a_synthetic_suite(tmp_path):
+def test_beyond_claims_follow_a_synthetic_suite(tmp_path, write_run):
     tasks = ("A-v0", "B-v0", "C-v0", "D-v0")
     groups = (0, 0, 1, 1)
     rng = np.random.default_rng(0)
@@ -169,8 +149,8 @@ def test_beyond_claims_follow_a_synthetic_suite(tmp_path):
             curves = np.array(lv)[:, None] + rng.normal(0, 0.01, (4, 10))
             wts = {(i, j): (within if groups[i] == groups[j] else across) + rng.normal(0, 0.02)
                    for i in range(4) for j in range(4) if i != j} if rule == "ot" else None
-            _fake_run(tmp_path, f"{arm}-s{seed}", tasks, rule, label or "source", seed, curves,
-                      wts)
+            _fake_run(write_run, tmp_path, f"{arm}-s{seed}", tasks, rule, label or "source", seed,
+                      curves, wts)
     arms, _ = load_arms(tmp_path)
     claims = {c.claim: c.verdict for c in beyond_claims("fake", list(tasks), groups, arms)}
     assert claims["ot avoids negative transfer: on no task worse than none"] == "reproduced"

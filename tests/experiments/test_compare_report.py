@@ -1,14 +1,13 @@
 """The numbers of a comparison's report, on hand-made runs (no training): the final window, the
 whole-run AUC and the per-task intervals over seeds."""
 
-import csv
 import json
 import re
 
 import numpy as np
 import pytest
 
-from otshare.config import TrainConfig, config_to_dict
+from otshare.config import TrainConfig
 from otshare.experiments import aggregate as agg
 from otshare.experiments.report.common import N_BOOT
 from otshare.experiments.report.compare import build_compare_report, load_arms
@@ -24,28 +23,17 @@ def _value(seed, task, k):
     return seed + 10 * task + k / 10
 
 
-def _write(root):
+def _write(write_run, root):
     for seed in SEEDS:
-        d = root / "runs" / f"none-s{seed}"
-        d.mkdir(parents=True)
-        cfg = config_to_dict(TrainConfig(tasks=TASKS, sharing="none", seed=seed,
-                                         total_steps=100 * len(TASKS)))
-        (d / "config.json").write_text(json.dumps(cfg))
-        with (d / "metrics.csv").open("w", newline="") as fh:
-            w = csv.DictWriter(fh, ["task", "task_index", "agent_step", "total_step",
-                                    "eval_return", "wall_time_s"])
-            w.writeheader()
-            for k, s in enumerate(STEPS):
-                for i, t in enumerate(TASKS):
-                    w.writerow({"task": t, "task_index": i, "agent_step": s,
-                                "total_step": s * len(TASKS), "eval_return": _value(seed, i, k),
-                                "wall_time_s": 1.0})
-        (d / "sharing.csv").write_text("")
-        (d / "done.json").write_text("{}")
+        cfg = TrainConfig(tasks=TASKS, sharing="none", seed=seed, total_steps=100 * len(TASKS))
+        metrics = [{"task": t, "task_index": i, "agent_step": s, "total_step": s * len(TASKS),
+                    "eval_return": _value(seed, i, k), "wall_time_s": 1.0}
+                   for k, s in enumerate(STEPS) for i, t in enumerate(TASKS)]
+        write_run(root / "runs" / f"none-s{seed}", cfg, metrics, sharing=[])
 
 
-def test_final_is_the_mean_of_the_last_20_percent_of_evaluations(tmp_path):
-    _write(tmp_path)
+def test_final_is_the_mean_of_the_last_20_percent_of_evaluations(tmp_path, write_run):
+    _write(write_run, tmp_path)
     arms, unfinished = load_arms(tmp_path)
     assert not unfinished and list(arms) == ["none"]
     a = arms["none"]
@@ -63,11 +51,11 @@ def _cells(text, rule, caption):
             for c in line.strip("|").split("|")[1:]]
 
 
-def test_per_task_auc_interval_is_over_the_seeds_of_that_task(tmp_path):
+def test_per_task_auc_interval_is_over_the_seeds_of_that_task(tmp_path, write_run):
     (tmp_path / "compare.json").write_text(json.dumps(
         {"kind": "compare", "suite": None, "quick": False, "tasks": list(TASKS), "groups": [],
          "arms": ["none"], "seeds": list(SEEDS), "base": {}}))
-    _write(tmp_path)
+    _write(write_run, tmp_path)
     text = build_compare_report(tmp_path).read_text()
     cells = _cells(text, "none", "AUC per task [95% CI over seeds]*")
     assert len(cells) == len(TASKS)

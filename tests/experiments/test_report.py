@@ -1,12 +1,11 @@
 """The report built from a small synthetic fixture of results (no training)."""
 
-import csv
 import json
 
 import numpy as np
 import pytest
 
-from otshare.config import TrainConfig, config_to_dict
+from otshare.config import TrainConfig
 from otshare.experiments.report import build_report
 from otshare.experiments.reproduce import CORNER_TASKS
 from otshare.experiments.presets import multicolor_task_labels
@@ -14,47 +13,33 @@ from otshare.experiments.presets import multicolor_task_labels
 STEPS = np.arange(1, 13) * 100  # total steps of 12 evaluations
 
 
-def _write_csv(path, rows):
-    with path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-
-
-def _run(root, name, config, curves, sharing=None, done=True):
+def _run(write_run, root, name, config, curves, sharing=None, done=True):
     """curves: (tasks, steps) eval returns at STEPS."""
-    d = root / name
-    d.mkdir(parents=True)
-    (d / "config.json").write_text(json.dumps(config_to_dict(config)))
     rows = [{"task": t, "task_index": i, "agent_step": int(s) // len(config.tasks),
              "total_step": int(s), "eval_return": float(curves[i][k]), "eval_success": 1.0}
             for k, s in enumerate(STEPS) for i, t in enumerate(config.tasks)]
-    _write_csv(d / "metrics.csv", rows)
-    if sharing is not None:
-        _write_csv(d / "sharing.csv", sharing)
-    if done:
-        (d / "done.json").write_text(json.dumps({"wall_time_s": 1.0}))
-    return d
+    return write_run(root / name, config, rows, sharing=sharing,
+                     done={"wall_time_s": 1.0} if done else False)
 
 
 def _sac(tasks, sharing, seed):
     return TrainConfig(tasks=tasks, sharing=sharing, seed=seed, total_steps=int(STEPS[-1]))
 
 
-def _left_right(root):
+def _left_right(write_run, root):
     rng = np.random.default_rng(0)
     tasks = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
     for seed in (0, 1):
         noise = lambda: rng.normal(0, 0.01, size=(2, STEPS.size))  # noqa: E731
-        _run(root, f"quick-left-right-none-s{seed}", _sac(tasks, "none", seed),
+        _run(write_run, root, f"quick-left-right-none-s{seed}", _sac(tasks, "none", seed),
              0.5 + noise())
-        _run(root, f"quick-left-right-ot-s{seed}", _sac(tasks, "ot", seed),
+        _run(write_run, root, f"quick-left-right-ot-s{seed}", _sac(tasks, "ot", seed),
              np.minimum(1.0, STEPS / 300.0) + noise())
-        _run(root, f"quick-left-right-full-s{seed}", _sac(tasks, "full", seed),
+        _run(write_run, root, f"quick-left-right-full-s{seed}", _sac(tasks, "full", seed),
              0.5 + 0.4 * (np.arange(STEPS.size) % 2) + noise())
 
 
-def _multicolor(root):
+def _multicolor(write_run, root):
     rng = np.random.default_rng(1)
     for k in (2, 4):
         tasks = multicolor_task_labels(k)
@@ -71,22 +56,19 @@ def _multicolor(root):
                                 "d_share": 1.0 + bump[j] + rng.normal(0, 0.01), "updates": 10}
                                for j, st in enumerate(STEPS)
                                for a, b in ((tasks[0], tasks[1]), (tasks[1], tasks[0]))]
-                _run(root, f"quick-multicolor-{k}agents-{s}-s{seed}", _sac(tasks, s, seed),
-                     curves, sharing)
+                _run(write_run, root, f"quick-multicolor-{k}agents-{s}-s{seed}",
+                     _sac(tasks, s, seed), curves, sharing)
 
 
-def _ppo(root):
+def _ppo(write_run, root):
     for setting, task in CORNER_TASKS.items():
         goal = {"TopLeft": (1, 1), "TopRight": (5, 1), "BottomRight": (5, 5)}[setting]
         for seed, ret in ((456, 0.96), (579, 0.0 if setting == "TopRight" else 0.97)):
             cfg = TrainConfig(tasks=(task,), algo="ppo", sharing="none", seed=seed,
                               total_steps=1200, eval_episodes=100)
-            d = root / f"quick-ppo-{setting}-s{seed}"
-            d.mkdir(parents=True)
-            (d / "config.json").write_text(json.dumps(config_to_dict(cfg)))
-            _write_csv(d / "metrics.csv", [{"task": task, "task_index": 0, "agent_step": 1200,
-                                            "total_step": 1200, "eval_return": ret,
-                                            "eval_success": float(ret > 0)}])
+            d = write_run(root / f"quick-ppo-{setting}-s{seed}", cfg,
+                          [{"task": task, "task_index": 0, "agent_step": 1200, "total_step": 1200,
+                            "eval_return": ret, "eval_success": float(ret > 0)}])
             walls = np.zeros((7, 7), bool)
             walls[[0, -1], :] = walls[:, [0, -1]] = True
             probs = np.zeros((7, 7))
@@ -102,15 +84,14 @@ def _ppo(root):
                      walls=walls, goals=np.array([goal]), goal_colors=np.array(["green"]),
                      episode_returns=np.full(100, ret), episode_lengths=np.full(100, 4),
                      include_start=False)
-            (d / "done.json").write_text("{}")
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def report(tmp_path_factory, write_run):
     root = tmp_path_factory.mktemp("sweep")
-    _left_right(root / "left-right")
-    _multicolor(root / "multicolor")
-    _ppo(root / "ppo-corner")
+    _left_right(write_run, root / "left-right")
+    _multicolor(write_run, root / "multicolor")
+    _ppo(write_run, root / "ppo-corner")
     path = build_report(root)
     return root, path.read_text(), json.loads((root / "report.json").read_text())
 
@@ -165,14 +146,14 @@ def test_tables_hold_ours_beside_the_thesis(report):
     assert t44["TopLeft-BottomRight"]["WD"] > t44["TopLeft-TopRight"]["WD"]
 
 
-def test_partial_sweep_and_errors(tmp_path):
+def test_partial_sweep_and_errors(tmp_path, write_run):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         build_report(tmp_path / "nothing")
     with pytest.raises(FileNotFoundError, match="holds no results"):
         build_report(tmp_path)
     # only an unfinished left-right run: reported as left out, every experiment "not run"
     tasks = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
-    _run(tmp_path / "left-right", "left-right-ot-s0",
+    _run(write_run, tmp_path / "left-right", "left-right-ot-s0",
          TrainConfig(tasks=tasks, total_steps=10 * int(STEPS[-1])), np.ones((2, STEPS.size)),
          done=False)
     text = build_report(tmp_path).read_text()
@@ -192,30 +173,31 @@ def test_partial_sweep_and_errors(tmp_path):
     assert first.startswith("# otshare: beyond the thesis") and "thesis settings" not in first
 
 
-def test_single_run_directory(tmp_path):
+def test_single_run_directory(tmp_path, write_run):
     tasks = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
-    d = _run(tmp_path, "run", TrainConfig(tasks=tasks, total_steps=int(STEPS[-1])),
+    d = _run(write_run, tmp_path, "run", TrainConfig(tasks=tasks, total_steps=int(STEPS[-1])),
              np.ones((2, STEPS.size)), done=False)
     text = build_report(d).read_text()
     assert "## Run run" in text and (d / "figures" / "learning_curve.png").is_file()
 
 
-def test_verdicts_turn_when_the_results_turn(tmp_path):
+def test_verdicts_turn_when_the_results_turn(tmp_path, write_run):
     # the opposite of the main fixture: no sharing is good, ot is worse, full is perfectly
     # steady, and the multi-colour gain is buried in noise
     rng = np.random.default_rng(5)
     tasks = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
+    lr, mc_root = tmp_path / "left-right", tmp_path / "multicolor"
     for seed in (0, 1, 2):
         noise = lambda: rng.normal(0, 0.02, size=(2, STEPS.size))  # noqa: E731
-        _run(tmp_path / "left-right", f"left-right-none-s{seed}", _sac(tasks, "none", seed),
+        _run(write_run, lr, f"left-right-none-s{seed}", _sac(tasks, "none", seed),
              0.95 + noise())
-        _run(tmp_path / "left-right", f"left-right-ot-s{seed}", _sac(tasks, "ot", seed),
+        _run(write_run, lr, f"left-right-ot-s{seed}", _sac(tasks, "ot", seed),
              0.5 + noise())
-        _run(tmp_path / "left-right", f"left-right-full-s{seed}", _sac(tasks, "full", seed),
+        _run(write_run, lr, f"left-right-full-s{seed}", _sac(tasks, "full", seed),
              np.full((2, STEPS.size), 0.7))
         mc = multicolor_task_labels(2)
         for s in ("none", "ot"):
-            _run(tmp_path / "multicolor", f"multicolor-2agents-{s}-s{seed}", _sac(mc, s, seed),
+            _run(write_run, mc_root, f"multicolor-2agents-{s}-s{seed}", _sac(mc, s, seed),
                  np.clip(0.5 + rng.normal(0, 0.3, (2, STEPS.size)), 0, 1))
     build_report(tmp_path)
     claims = json.loads((tmp_path / "report.json").read_text())["claims"]

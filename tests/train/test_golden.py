@@ -15,7 +15,6 @@ they were written with, and on another JAX version the test is skipped rather th
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import math
@@ -25,7 +24,6 @@ from pathlib import Path
 import pytest
 
 GOLDEN = Path(__file__).parent / "golden"
-VOLATILE = {"env_steps_per_s", "wall_time_s"}  # timings: the only columns allowed to differ
 # Columns renamed since the golden files were written: new name -> name in the files.
 RENAMED: dict[str, str] = {}
 
@@ -64,11 +62,11 @@ def _cases():
 
 
 def _read(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    with path.open(newline="") as fh:
-        return [{RENAMED.get(k, k): v for k, v in r.items() if k not in VOLATILE}
-                for r in csv.DictReader(fh)]
+    # run_dir's reader, not the read_rows fixture of tests/conftest.py: main() runs without pytest
+    from otshare.train.run_dir import TIMING_COLUMNS, read_rows
+
+    return [{RENAMED.get(k, k): v for k, v in r.items() if k not in TIMING_COLUMNS}
+            for r in read_rows(path)]
 
 
 def _versions() -> dict:

@@ -1,13 +1,11 @@
 """The multi-task trainer end to end: files, determinism, resume after SIGKILL, the CLI."""
 
-import csv
+import functools
 import json
 import os
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -15,12 +13,11 @@ from otshare.cli import main
 from otshare.experiments.presets import get_preset
 from otshare.train import resume, train
 
-VOLATILE = {"env_steps_per_s", "wall_time_s"}  # timings: the only columns allowed to differ
 
-
-def rows(path: Path) -> list[dict]:
-    with path.open(newline="") as fh:
-        return [{k: v for k, v in r.items() if k not in VOLATILE} for r in csv.DictReader(fh)]
+@pytest.fixture(scope="module")
+def rows(read_rows):
+    """A run file's rows less the timing columns, the only ones allowed to differ between runs."""
+    return functools.partial(read_rows, timing=False)
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +27,7 @@ def tiny_run(tmp_path_factory):
     return out
 
 
-def test_run_directory_holds_config_manifest_metrics_checkpoint(tiny_run):
+def test_run_directory_holds_config_manifest_metrics_checkpoint(tiny_run, rows):
     for name in ("config.json", "manifest.json", "metrics.csv", "sharing.csv", "checkpoint.pkl"):
         assert (tiny_run / name).is_file(), name
     manifest = json.loads((tiny_run / "manifest.json").read_text())
@@ -54,7 +51,7 @@ def test_run_directory_holds_config_manifest_metrics_checkpoint(tiny_run):
     }
 
 
-def test_same_seed_same_metrics(tiny_run, tmp_path):
+def test_same_seed_same_metrics(tiny_run, tmp_path, rows):
     again = tmp_path / "again"
     train(get_preset("tiny"), again, progress=False)
     assert rows(again / "metrics.csv") == rows(tiny_run / "metrics.csv")
@@ -77,11 +74,10 @@ def test_refuses_to_overwrite_a_run(tiny_run, tmp_path):
         train(get_preset("tiny"), part, progress=False)
 
 
-def test_resume_after_sigkill_gives_the_uninterrupted_metrics(tiny_run, tmp_path):
+def test_resume_after_sigkill_gives_the_uninterrupted_metrics(tiny_run, tmp_path, otshare, rows):
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "otshare.cli", "train", "--preset", "tiny", "--out", str(out),
-           "--quiet"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = otshare.popen("train", "--preset", "tiny", "--out", str(out), "--quiet",
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     # Kill once at least one evaluation has been written, mid-run.
     deadline = time.time() + 240
     while time.time() < deadline and proc.poll() is None:
@@ -100,7 +96,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_metrics(tiny_run, tmp_path
 
 
 @pytest.mark.parametrize("sharing", ["none", "full", "ot"])
-def test_cli_end_to_end_for_each_rule(sharing, tmp_path, capsys):
+def test_cli_end_to_end_for_each_rule(sharing, tmp_path, capsys, rows):
     out = tmp_path / sharing
     code = main(["train", "--preset", "tiny", "--sharing", sharing, "--total-steps", "300",
                  "--out", str(out), "--quiet"])
@@ -128,12 +124,9 @@ def test_cli_end_to_end_for_each_rule(sharing, tmp_path, capsys):
         (["--tasks", "OTShare/Room-Left-v0:oops"], "key=value"),
     ],
 )
-def test_bad_configs_are_rejected_with_a_clear_message(args, message, tmp_path):
-    out = subprocess.run(
-        [sys.executable, "-m", "otshare.cli", "train", "--preset", "tiny", *args,
-         "--out", str(tmp_path / "r"), "--quiet"],
-        capture_output=True, text=True, timeout=300,
-    )
+def test_bad_configs_are_rejected_with_a_clear_message(args, message, tmp_path, otshare):
+    out = otshare("train", "--preset", "tiny", *args, "--out", str(tmp_path / "r"), "--quiet",
+                  timeout=300)
     assert out.returncode != 0
     assert message in out.stderr + out.stdout
     assert "Traceback" not in out.stderr
@@ -154,7 +147,7 @@ def test_save_and_reload_a_config_file(tmp_path):
     assert saved["seed"] == 7 and saved["total_steps"] == 300
 
 
-def test_stock_minigrid_ids_with_dict_observations_train(tmp_path):
+def test_stock_minigrid_ids_with_dict_observations_train(tmp_path, rows):
     out = tmp_path / "stock"
     code = main(["train", "--preset", "tiny", "--tasks", "MiniGrid-Empty-5x5-v0",
                  "MiniGrid-Empty-Random-5x5-v0", "--total-steps", "300", "--out", str(out),
@@ -164,7 +157,7 @@ def test_stock_minigrid_ids_with_dict_observations_train(tmp_path):
     assert [r["task"] for r in metrics] == ["MiniGrid-Empty-5x5-v0", "MiniGrid-Empty-Random-5x5-v0"]
 
 
-def test_tasks_with_keyword_arguments_and_position_features(tmp_path):
+def test_tasks_with_keyword_arguments_and_position_features(tmp_path, rows):
     out = tmp_path / "mc"
     code = main(["train", "--preset", "tiny", "--tasks",
                  "OTShare/MultiColorRoom-v0:n_goals=3,target_color=red",
@@ -179,7 +172,7 @@ def test_tasks_with_keyword_arguments_and_position_features(tmp_path):
 
 @pytest.mark.parametrize("overlap", [True, False])
 def test_rule_overlapped_with_the_self_update_gives_the_same_run(overlap, tiny_run, tmp_path,
-                                                                  monkeypatch):
+                                                                  monkeypatch, rows):
     # the round either dispatches the self update before the host computes the distances and
     # makes the share updates in a second call, or makes one fused call: same run either way
     from otshare.train import loop
@@ -191,7 +184,7 @@ def test_rule_overlapped_with_the_self_update_gives_the_same_run(overlap, tiny_r
     assert rows(out / "sharing.csv") == rows(tiny_run / "sharing.csv")
 
 
-def test_rows_before_and_after_learning_starts_have_the_same_columns(tmp_path):
+def test_rows_before_and_after_learning_starts_have_the_same_columns(tmp_path, read_rows):
     # evaluations before the first update have no SAC metrics yet: the columns must not shift
     import dataclasses
 
@@ -201,10 +194,8 @@ def test_rows_before_and_after_learning_starts_have_the_same_columns(tmp_path):
     cfg = dataclasses.replace(cfg, total_steps=400, eval_every=20,
                               sac=dataclasses.replace(cfg.sac, learning_starts=100))
     train(cfg, tmp_path / "run", progress=False)
-    with (tmp_path / "run" / "metrics.csv").open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        table = list(reader)
-        header = reader.fieldnames
+    table = read_rows(tmp_path / "run" / "metrics.csv")
+    header = (tmp_path / "run" / "metrics.csv").read_text().splitlines()[0].split(",")
     assert set(sac.METRIC_NAMES) <= set(header)
     assert all(None not in r and len(r) == len(header) for r in table)
     walls = [float(r["wall_time_s"]) for r in table[::2]]
