@@ -22,6 +22,7 @@ def one_line_error(proc, needle):
     assert needle in err, err
 
 
+# trains a run: every test that uses it is marked slow
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory, otshare):
     out = tmp_path_factory.mktemp("ux") / "run"
@@ -31,6 +32,7 @@ def finished_run(tmp_path_factory, otshare):
 
 
 # --------------------------------------------------------------------------- a run explains itself
+@pytest.mark.slow
 def test_a_run_says_what_it_does_while_and_after(finished_run):
     out, proc = finished_run
     err = proc.stderr
@@ -46,6 +48,7 @@ def test_a_run_says_what_it_does_while_and_after(finished_run):
     assert proc.stdout.strip() == f"run finished: {out}"
 
 
+@pytest.mark.slow
 def test_one_budget_and_no_constant_columns(finished_run):
     out, _ = finished_run
     saved = json.loads((out / "config.json").read_text())
@@ -54,6 +57,7 @@ def test_one_budget_and_no_constant_columns(finished_run):
     assert "weight_mean" not in header and "share_weight" in header
 
 
+@pytest.mark.slow
 def test_success_is_not_reported_for_a_task_without_a_goal(tmp_path, otshare, read_rows):
     out = tmp_path / "cartpole"
     proc = otshare("train", "--tasks", "CartPole-v1", "CartPole-v1", "--total-steps", "200",
@@ -65,6 +69,7 @@ def test_success_is_not_reported_for_a_task_without_a_goal(tmp_path, otshare, re
     assert all(float(r["eval_return"]) > 0 for r in rows)  # the pole stood for a while
 
 
+@pytest.mark.slow
 def test_tensorboard_scalars(tmp_path, otshare):
     pytest.importorskip("tensorboardX")
     from tensorboardX.proto import event_pb2
@@ -124,6 +129,7 @@ def test_a_refused_run_leaves_no_folder(tasks, tmp_path, otshare):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_resume_a_finished_run_says_so(finished_run, otshare):
     out, _ = finished_run
     proc = otshare("train", "--resume", str(out))
@@ -132,6 +138,7 @@ def test_resume_a_finished_run_says_so(finished_run, otshare):
     one_line_error(otshare(*TINY, "--out", str(out)), "already holds a finished run")
 
 
+@pytest.mark.slow
 def test_resume_on_a_damaged_checkpoint_or_config(finished_run, tmp_path, otshare):
     out, _ = finished_run
     run = tmp_path / "run"
@@ -147,6 +154,7 @@ def test_resume_on_a_damaged_checkpoint_or_config(finished_run, tmp_path, otshar
     one_line_error(otshare("train", "--resume", str(run)), f"{run / 'config.json'} is damaged")
 
 
+@pytest.mark.slow
 def test_ctrl_c_names_the_resume_command(tmp_path, otshare):
     out = tmp_path / "run"
     proc = otshare.popen(*TINY, "--total-steps", "4000", "--out", str(out), "--quiet",
@@ -169,6 +177,7 @@ def test_show_task_takes_stock_minigrid_ids(tmp_path, otshare):
     one_line_error(otshare("show-task", "CartPole-v1"), "is not a MiniGrid task")
 
 
+@pytest.mark.slow
 def test_load_policy_drives_a_raw_minigrid_env(finished_run):
     import gymnasium as gym
     import minigrid  # noqa: F401

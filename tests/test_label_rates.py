@@ -6,10 +6,13 @@ import pickle
 from pathlib import Path
 
 import numpy as np
+import pytest
 from minigrid.core.constants import COLOR_TO_IDX
 
 from otshare.experiments.presets import get_preset
 from otshare.train.loop import train
+
+pytestmark = pytest.mark.slow  # each test trains a run of its own
 
 ROOT = Path(__file__).resolve().parent.parent
 spec = importlib.util.spec_from_file_location("label_rates", ROOT / "scripts" / "label_rates.py")

@@ -51,6 +51,7 @@ def test_unsupported_spaces_raise(obs_space, act_space, match):
         spec_from_spaces(obs_space, act_space)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("encoder", ["flat", "conv"])
 def test_network_shapes(encoder):
     spec = spec_from_spaces(IMAGE, gym.spaces.Discrete(3))

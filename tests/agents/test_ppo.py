@@ -100,6 +100,7 @@ def test_value_loss_by_hand():
     np.testing.assert_allclose(ppo.value_loss(jnp.array([1.0, 3.0]), jnp.array([0.0, 1.0])), 1.25)
 
 
+@pytest.mark.slow
 def test_act_returns_consistent_log_prob_and_value():
     state = ppo.init(jax.random.key(0), SPEC, SMALL)
     obs = make_rollout().obs
@@ -113,6 +114,7 @@ def test_act_returns_consistent_log_prob_and_value():
     np.testing.assert_allclose(v0, value[0], rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_update_runs_deterministically_and_traces_once():
     traces = []
 
@@ -164,6 +166,7 @@ def test_config_has_table_4_2_defaults():
         c.gamma = 0.9
 
 
+@pytest.mark.slow
 def test_train_ppo_from_id_is_deterministic():
     config = ppo.PPOConfig(num_steps=64, minibatch_size=32, update_epochs=1)
     state, h1 = train_task(ppo, "MiniGrid-Empty-5x5-v0", config, seed=3, total_steps=128)

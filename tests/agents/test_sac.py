@@ -77,6 +77,7 @@ def test_actor_and_alpha_loss_by_hand():
                                expected, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_update_metrics_match_float64_numpy_recomputation():
     config = sac.SACConfig(alpha=0.3)
     state = sac.init(jax.random.key(0), SPEC, config)
@@ -121,6 +122,7 @@ def _adam_step64(params, grads, adam_state, lr, eps, b1=0.9, b2=0.999):
     return jax.tree.map(leaf, params, grads, adam_state.mu, adam_state.nu)
 
 
+@pytest.mark.slow
 def test_actor_step_matches_float64_recomputation_against_the_updated_critics():
     config = sac.SACConfig(alpha=0.3)
     state = sac.init(jax.random.key(0), SPEC, config)
@@ -161,6 +163,7 @@ def test_actor_step_matches_float64_recomputation_against_the_updated_critics():
 
 
 # ----------------------------------------------------------------------------- weights
+@pytest.mark.slow
 def test_zero_weight_gives_zero_gradients():
     rng = np.random.default_rng(0)
     q1, q2 = (jnp.asarray(rng.normal(size=(2, 3)), jnp.float32) for _ in range(2))
@@ -223,6 +226,7 @@ def test_zero_weighted_samples_do_not_contribute():
         np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_scalar_weight_broadcasts():
     state = sac.init(jax.random.key(0), SPEC, sac.SACConfig())
     batch = make_batch(0)
@@ -242,6 +246,7 @@ def test_polyak_target_update():
     assert int(new.step) == 1
 
 
+@pytest.mark.slow
 def test_fixed_alpha_when_not_autotuned():
     state = sac.init(jax.random.key(0), SPEC, sac.SACConfig(autotune=False, alpha=0.2))
     for i in range(3):
@@ -266,6 +271,7 @@ def test_same_seed_same_metrics():
     assert run() == run()
 
 
+@pytest.mark.slow
 def test_update_traces_once():
     traces = []
 
@@ -344,6 +350,7 @@ def test_act_rejects_wrong_obs_shape():
         sac.act(state, np.zeros((7, 3), np.uint8), jax.random.key(0), False)
 
 
+@pytest.mark.slow
 def test_update_vmaps_over_agents():
     # the trainer may stack one state per task and vmap the update (DESIGN.md: vmap over tasks)
     states = [sac.init(jax.random.key(i), SPEC, sac.SACConfig()) for i in range(2)]

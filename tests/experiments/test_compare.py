@@ -16,6 +16,7 @@ TINY = ["--tasks", "OTShare/Room-Left-v0", "OTShare/Room-Right-v0", "--total-ste
         "--sac.batch-size", "16", "--sac.buffer-size", "300"]
 
 
+# trains a run: every test that uses it is marked slow
 @pytest.fixture(scope="module")
 def tiny_compare(tmp_path_factory, otshare):
     out = tmp_path_factory.mktemp("cmp") / "c"
@@ -25,6 +26,7 @@ def tiny_compare(tmp_path_factory, otshare):
     return out, proc
 
 
+@pytest.mark.slow
 def test_compare_writes_report_json_and_figures(tiny_compare):
     out, proc = tiny_compare
     assert f"report: {out / 'compare.md'}" in proc.stdout
@@ -48,6 +50,7 @@ def test_compare_writes_report_json_and_figures(tiny_compare):
     assert np.nanmean(np.array(res["weights"]["oracle"]["matrix"], float)) == 1.0
 
 
+@pytest.mark.slow
 def test_report_rebuilds_a_comparison(tiny_compare, tmp_path, otshare):
     import shutil
 
@@ -63,6 +66,7 @@ def test_report_rebuilds_a_comparison(tiny_compare, tmp_path, otshare):
     assert json.loads((copy / "compare.json").read_text())["results"] == before
 
 
+@pytest.mark.slow
 def test_compare_again_skips_finished_runs(tiny_compare, otshare):
     out, _ = tiny_compare
     proc = otshare("compare", *TINY, "--groups", "0+1", "--rules", "none,ot", "--seeds", "2",

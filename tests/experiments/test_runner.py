@@ -24,6 +24,7 @@ def _metric_rows(run_dir):
     return (run_dir / "metrics.csv").read_text().strip().splitlines()
 
 
+@pytest.mark.slow
 def test_local_backend_runs_skips_and_isolates_a_failure(tmp_path):
     good = _spec(tmp_path, "good", sharing="ot", seed=1)
     bad = _spec(tmp_path, "bad", tasks=("OTShare/NoSuchRoom-v0",))
@@ -48,6 +49,7 @@ def test_local_backend_runs_skips_and_isolates_a_failure(tmp_path):
     assert (good.run_dir / "metrics.csv").stat().st_mtime_ns == before
 
 
+@pytest.mark.slow
 def test_unfinished_run_is_continued_not_restarted(tmp_path):
     spec = _spec(tmp_path, "run", sharing="none")
     assert run_all([spec], workers=1, progress=False)[0].status == "done"
@@ -59,6 +61,7 @@ def test_unfinished_run_is_continued_not_restarted(tmp_path):
     assert (spec.run_dir / DONE_FILE).is_file()
 
 
+@pytest.mark.slow
 def test_a_different_config_in_the_run_dir_is_an_error(tmp_path):
     spec = _spec(tmp_path, "run", sharing="none")
     run_all([spec], workers=1, progress=False)
@@ -78,6 +81,7 @@ def test_argument_errors(tmp_path):
         run_all([spec], address="auto")
 
 
+@pytest.mark.slow
 def test_ray_backend(tmp_path):
     ray = pytest.importorskip("ray", reason="ray is not installed (pip install ray)")
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)

@@ -38,6 +38,7 @@ def test_greedy_zero_on_identical_inputs():
     assert greedy_coupling(x, x) == pytest.approx(0.0, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_dual_estimate_tracks_w1_up_to_a_factor():
     rng = np.random.default_rng(2)
     x = rng.normal(size=(256, 2))
@@ -49,6 +50,7 @@ def test_dual_estimate_tracks_w1_up_to_a_factor():
     assert far > 2 * near
 
 
+@pytest.mark.slow
 def test_dual_is_reproducible_with_a_seed():
     rng = np.random.default_rng(3)
     x, y = rng.normal(size=(64, 2)), rng.normal(size=(64, 2)) + 1

@@ -87,6 +87,7 @@ def _random_obs(env_id, n, seed, **kwargs):
     return np.stack(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("distance", ["sliced", "sinkhorn", "exact"])
 def test_ot_rule_near_one_for_identical_tasks_and_lower_for_different(distance):
     rule = make_rule("ot", SharingConfig(distance=distance))

@@ -1,11 +1,15 @@
 """Both learners solve a corner room through the trainer, within a small budget (seeded)."""
 
+import pytest
+
 from otshare.agents.ppo import PPOConfig
 from otshare.config import TrainConfig
 from otshare.envs.visitation import state_visitation
 from otshare.train import load_policy, train
 from otshare.train.tasks import make_task_env
 from otshare.config import parse_task
+
+pytestmark = pytest.mark.slow  # each test trains a run of its own
 
 TASK = "OTShare/EmptyRoom-TopLeft-v0"
 

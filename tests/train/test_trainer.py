@@ -20,6 +20,7 @@ def rows(read_rows):
     return functools.partial(read_rows, timing=False)
 
 
+# trains a run: every test that uses it is marked slow
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "tiny"
@@ -27,6 +28,7 @@ def tiny_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_run_directory_holds_config_manifest_metrics_checkpoint(tiny_run, rows):
     for name in ("config.json", "manifest.json", "metrics.csv", "sharing.csv", "checkpoint.pkl"):
         assert (tiny_run / name).is_file(), name
@@ -51,6 +53,7 @@ def test_run_directory_holds_config_manifest_metrics_checkpoint(tiny_run, rows):
     }
 
 
+@pytest.mark.slow
 def test_same_seed_same_metrics(tiny_run, tmp_path, rows):
     again = tmp_path / "again"
     train(get_preset("tiny"), again, progress=False)
@@ -58,6 +61,7 @@ def test_same_seed_same_metrics(tiny_run, tmp_path, rows):
     assert rows(again / "sharing.csv") == rows(tiny_run / "sharing.csv")
 
 
+@pytest.mark.slow
 def test_refuses_to_overwrite_a_run(tiny_run, tmp_path):
     with pytest.raises(FileExistsError, match="already holds a finished run; choose another --out"):
         train(get_preset("tiny"), tiny_run, progress=False)
@@ -74,6 +78,7 @@ def test_refuses_to_overwrite_a_run(tiny_run, tmp_path):
         train(get_preset("tiny"), part, progress=False)
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_gives_the_uninterrupted_metrics(tiny_run, tmp_path, otshare, rows):
     out = tmp_path / "killed"
     proc = otshare.popen("train", "--preset", "tiny", "--out", str(out), "--quiet",
@@ -95,6 +100,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_metrics(tiny_run, tmp_path
     assert rows(out / "sharing.csv") == rows(tiny_run / "sharing.csv")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sharing", ["none", "full", "ot"])
 def test_cli_end_to_end_for_each_rule(sharing, tmp_path, capsys, rows):
     out = tmp_path / sharing
@@ -136,6 +142,7 @@ def test_resume_rejects_a_directory_that_is_not_a_run(tmp_path):
     assert main(["train", "--resume", str(tmp_path)]) == 2
 
 
+@pytest.mark.slow
 def test_save_and_reload_a_config_file(tmp_path):
     path = tmp_path / "cfg.json"
     assert main(["train", "--preset", "tiny", "--seed", "7", "--save-config", str(path)]) == 0
@@ -147,6 +154,7 @@ def test_save_and_reload_a_config_file(tmp_path):
     assert saved["seed"] == 7 and saved["total_steps"] == 300
 
 
+@pytest.mark.slow
 def test_stock_minigrid_ids_with_dict_observations_train(tmp_path, rows):
     out = tmp_path / "stock"
     code = main(["train", "--preset", "tiny", "--tasks", "MiniGrid-Empty-5x5-v0",
@@ -157,6 +165,7 @@ def test_stock_minigrid_ids_with_dict_observations_train(tmp_path, rows):
     assert [r["task"] for r in metrics] == ["MiniGrid-Empty-5x5-v0", "MiniGrid-Empty-Random-5x5-v0"]
 
 
+@pytest.mark.slow
 def test_tasks_with_keyword_arguments_and_position_features(tmp_path, rows):
     out = tmp_path / "mc"
     code = main(["train", "--preset", "tiny", "--tasks",
@@ -170,6 +179,7 @@ def test_tasks_with_keyword_arguments_and_position_features(tmp_path, rows):
     assert all(float(r["d_self"]) >= 0 for r in rows(out / "metrics.csv"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("overlap", [True, False])
 def test_rule_overlapped_with_the_self_update_gives_the_same_run(overlap, tiny_run, tmp_path,
                                                                   monkeypatch, rows):
@@ -184,6 +194,7 @@ def test_rule_overlapped_with_the_self_update_gives_the_same_run(overlap, tiny_r
     assert rows(out / "sharing.csv") == rows(tiny_run / "sharing.csv")
 
 
+@pytest.mark.slow
 def test_rows_before_and_after_learning_starts_have_the_same_columns(tmp_path, read_rows):
     # evaluations before the first update have no SAC metrics yet: the columns must not shift
     import dataclasses

@@ -152,6 +152,7 @@ def test_n_step_rows_sum_rewards_until_the_episode_ends(tmp_path):
             assert d.terminated[i, t] == float(episode % 2 == 1 and step + m == TERM_LEN)
 
 
+@pytest.mark.slow
 def test_n_step_batches_bootstrap_with_gamma_to_the_m(stub, tmp_path, monkeypatch):
     # the one update round (at step L) sees the final buffer: every sample of its own and shared
     # batches must be a stored row, with the discount gamma ** (rewards summed in that row)
@@ -193,6 +194,7 @@ def test_n_step_batches_bootstrap_with_gamma_to_the_m(stub, tmp_path, monkeypatc
 
 
 # --------------------------------------------------------------------------- the share update
+@pytest.mark.slow
 @pytest.mark.parametrize("overlap", [True, False])
 @pytest.mark.parametrize("measures", [True, False])
 def test_share_update_is_sac_update_on_the_partner_batch_with_the_rule_weight(
@@ -222,6 +224,7 @@ def test_share_update_is_sac_update_on_the_partner_batch_with_the_rule_weight(
         assert _differs(want, own_again) and _differs(want, unweighted)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("overlap", [True, False])
 def test_share_with_all_updates_on_every_partner_in_turn_with_its_weight(overlap, stub, tmp_path,
                                                                          monkeypatch):
@@ -242,6 +245,7 @@ def test_share_with_all_updates_on_every_partner_in_turn_with_its_weight(overlap
         _assert_same_state(_one_task(after.learners, i), state)
 
 
+@pytest.mark.slow
 def test_random_partner_is_another_task_and_its_batch_is_the_one_trained_on(stub, tmp_path):
     rule = stub([0.5, 0.6, 0.7])
     before, after = _run(_config(3), tmp_path / "run")
@@ -257,6 +261,7 @@ def test_random_partner_is_another_task_and_its_batch_is_the_one_trained_on(stub
         _assert_same_state(_one_task(after.learners, i), state)
 
 
+@pytest.mark.slow
 def test_the_none_rule_makes_only_self_updates(tmp_path):
     before, after = _run(_config(2, sharing="none"), tmp_path / "run")
     for i in range(2):
@@ -327,6 +332,7 @@ def test_per_sample_weights_reach_the_share_update(stub, tmp_path):
     assert logged == {tasks(2)[0]: pytest.approx(0.5), tasks(2)[1]: pytest.approx(1.5 / B)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n, share_with", [(2, "random"), (3, "all")])
 def test_q_values_are_the_receivers_critic_after_its_self_update(n, share_with, stub, tmp_path):
     # with --share-with all there are (n - 1) * n pairs, p = s * n + i: the s-th partner of
@@ -348,6 +354,7 @@ def test_q_values_are_the_receivers_critic_after_its_self_update(n, share_with, 
                                        rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_oracle_rule_shares_within_declared_groups_only(tmp_path):
     config = dataclasses.replace(_config(4, sharing="none", share_with="all"), sharing="oracle",
                                  groups=("0+2", "1+3"))
@@ -360,6 +367,7 @@ def test_oracle_rule_shares_within_declared_groups_only(tmp_path):
                 assert weights[(t[i], t[j])] == (1.0 if i % 2 == j % 2 else 0.0)
 
 
+@pytest.mark.slow
 def test_per_sample_weights_reach_the_share_update_on_distinct_samples(stub, tmp_path,
                                                                       monkeypatch):
     # a buffer of 6 distinct transitions per task: the share update must weigh each sample of
