@@ -270,6 +270,7 @@ def test_the_none_rule_makes_only_self_updates(tmp_path):
         _assert_same_state(_one_task(after.learners, i), want)
 
 
+@pytest.mark.slow
 def test_init_state_is_what_sac_init_gives(tmp_path):
     # the round tests above start from the learners seen at step L - 1: make sure those are the
     # untouched initial learners (no update happened before learning_starts)
@@ -294,6 +295,7 @@ def _relabelled_batch(buffers, source: int, receiver: int, mode: str) -> sac.Bat
     return b
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["source", "zero", "relabel"])
 @pytest.mark.parametrize("overlap", [True, False])
 def test_shared_batch_carries_the_reward_label(mode, overlap, stub, tmp_path, monkeypatch):
@@ -407,6 +409,7 @@ def test_per_sample_weights_reach_the_share_update_on_distinct_samples(stub, tmp
         assert _differs(want, mean_weighted)  # the check tells the two apart
 
 
+@pytest.mark.slow
 def test_metrics_rows_average_the_share_decisions_of_their_receiver(stub, tmp_path):
     # --share-with all on 3 tasks: pair p = s * 3 + i is receiver i's s-th partner; a task's
     # row in metrics.csv averages its own pairs (as receiver), not the pairs it was shared from
