@@ -3,15 +3,16 @@
 import dataclasses
 import importlib.util
 import pickle
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from minigrid.core.constants import COLOR_TO_IDX
 
 from otshare.experiments.presets import get_preset
 from otshare.train.loop import train
+
+pytestmark = pytest.mark.slow  # each test trains a run of its own
 
 ROOT = Path(__file__).resolve().parent.parent
 spec = importlib.util.spec_from_file_location("label_rates", ROOT / "scripts" / "label_rates.py")
@@ -42,10 +43,9 @@ def test_label_rates_of_a_relabel_run(tmp_path):
     assert rates[0, 1, 0] == np.mean(buffers.data.reward[1, :int(buffers.size)] > 0)
 
 
-def test_label_rates_refuses_a_run_without_relabel_records(tmp_path):
+def test_label_rates_refuses_a_run_without_relabel_records(tmp_path, otshare):
     train(dataclasses.replace(get_preset("tiny"), total_steps=200), tmp_path / "run",
           progress=False)
-    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "label_rates.py"),
-                           str(tmp_path / "run")], capture_output=True, text=True)
+    proc = otshare.python(ROOT / "scripts" / "label_rates.py", tmp_path / "run")
     assert proc.returncode == 1 and "give a relabel run" in proc.stderr
     assert "Traceback" not in proc.stderr
