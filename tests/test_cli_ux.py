@@ -143,6 +143,7 @@ def test_resume_on_a_damaged_checkpoint_or_config(finished_run, tmp_path, otshar
     out, _ = finished_run
     run = tmp_path / "run"
     shutil.copytree(out, run)
+    (run / "done.json").unlink()  # the run's end not reached
     lines = (run / "metrics.csv").read_text().splitlines()
     (run / "metrics.csv").write_text("\n".join(lines[:3]) + "\n")  # unfinished
     data = (run / "checkpoint.pkl").read_bytes()
