@@ -122,7 +122,7 @@ def test_above():
         (CI(0.0, -0.1, 0.1), "inconclusive"),      # undecided either way
         (CI(0.05, -0.01, 0.1), "inconclusive"),    # A may be better, B is not beyond the margin
         (CI(-0.05, -0.1, 0.01), "inconclusive"),   # the reverse
-        (CI(0.0, -0.01, 0.015), f"no difference beyond {MARGIN}"),
+        (CI(0.0, -0.01, 0.015), "A ~ B"),  # no difference beyond the margin
     ],
 )
 def test_pair_verdict_reads_the_interval_in_both_directions(ci, verdict):

@@ -18,6 +18,22 @@ MARGIN = 0.02
 """Advantage in return below which a difference counts as negligible (2% of the best reward)."""
 SAME = 0.1
 """Half-width of the band of returns counted as "the same performance"."""
+MIN_SEEDS = 3
+"""Seeds (runs per task) an arm needs before a comparison computes its intervals and verdicts.
+
+With 2 seeds a stratified bootstrap can draw only 3 distinct samples of each task (both seeds
+once, or one of them twice), so the 95% percentile interval is at most the range of two values;
+in a simulation (docs/compare.md) such intervals held the true difference far less often than
+95%. From 3 seeds on every task has 10 distinct resamples and the intervals come close enough to
+their nominal coverage to decide a pair; fewer seeds give the numbers, not a verdict."""
+
+COMPARE_VERDICTS = ("A > B", "A ~ B", "inconclusive")
+"""The words of a comparison's pairwise verdicts (a user's comparison tests no thesis claim, so
+it never says "reproduced"); "not computed" when an arm has fewer than :data:`MIN_SEEDS`."""
+COMPARE_VERDICT_TEXT = (
+    "d = A - B with its 95% CI: A > B if CI low > 0 (B > A if CI high < 0); A ~ B if the CI lies "
+    "inside (-margin, margin) (no difference beyond a negligible margin); else inconclusive")
+"""The rule of a comparison's pairwise verdicts, in words (compare.md states it)."""
 
 VERDICT_TEXTS: dict[str, str] = {
     "greater": "claim A > B: d = A - B with its 95% CI; reproduced if CI low > 0; not reproduced "
@@ -46,6 +62,34 @@ class Claim:
     ours: str
     verdict: str
     rule: str
+
+
+def not_computed(n_seeds: int, min_seeds: int = MIN_SEEDS) -> str:
+    """The verdict (and interval) of a comparison with fewer than ``min_seeds`` seeds.
+
+    >>> not_computed(1)
+    'not computed (1 seed; a verdict needs at least 3)'
+    """
+    return (f"not computed ({n_seeds} seed{'' if n_seeds == 1 else 's'}; a verdict needs at "
+            f"least {min_seeds})")
+
+
+def compare_pair(ci: agg.CI, a: str, b: str, margin: float = MARGIN) -> str:
+    """A comparison's verdict on the CI of ``d = A - B`` (:data:`COMPARE_VERDICT_TEXT`):
+    ``"A > B"``, ``"B > A"``, ``"A ~ B"`` or ``"inconclusive"``, with the arms' names.
+
+    >>> compare_pair(agg.CI(0.3, 0.1, 0.5), "ot", "none"), compare_pair(agg.CI(-0.3, -0.5, -0.1), "ot", "none")
+    ('ot > none', 'none > ot')
+    >>> compare_pair(agg.CI(0.0, -0.01, 0.01), "ot", "none"), compare_pair(agg.CI(0, -0.1, 0.1), "ot", "none")
+    ('ot ~ none', 'inconclusive')
+    """
+    if ci.low > 0:
+        return f"{a} > {b}"
+    if ci.high < 0:
+        return f"{b} > {a}"
+    if -margin < ci.low and ci.high < margin:
+        return f"{a} ~ {b}"
+    return "inconclusive"
 
 
 def greater(ci: agg.CI, margin: float = MARGIN) -> str:
