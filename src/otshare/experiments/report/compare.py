@@ -2,19 +2,25 @@
 
 An arm is a sharing rule with the reward label of its shared data
 (:class:`~otshare.experiments.comparison.Arm`); the tables head its column "rule".
-``compare.md`` holds, with 95% stratified bootstrap CIs over seeds (tasks are the strata):
+``compare.md`` holds, with 95% stratified bootstrap CIs over seeds (tasks are the strata),
+computed only for arms with at least :data:`~otshare.experiments.report.verdicts.MIN_SEEDS`
+seeds (fewer: the numbers, with the interval and verdict "not computed"):
 
 * per arm: the AUC of the evaluation return over the whole run (its mean height), the final
-  return (mean of the last 20% of evaluations), the wall time per run and the agent-updates per
-  second of training;
+  return (mean of the last 20% of evaluations), and its cost: agent-updates per second in the
+  steady windows (:func:`run_cost`: after the first window with updates, where the jit
+  compilation happens), the warm-up (training time up to the end of that window) and the whole
+  run's time with the process's start-up, both of which depend on the runs a worker ran before;
 * learning curves averaged over tasks and per task;
-* pairwise verdicts between arms on the AUC, by the reproduction report's ``greater`` rule in
-  both directions (:mod:`otshare.experiments.report.verdicts`);
+* pairwise verdicts between arms on the AUC: ``A > B``, ``A ~ B`` or ``inconclusive``
+  (:func:`~otshare.experiments.report.verdicts.compare_pair`; a user's comparison tests no thesis
+  claim, so nothing here is "reproduced");
 * for each arm whose rule's weight is not constant, the task x task matrix of its mean sharing
   weight over training (a heatmap) and the weights over training; with declared groups, the rank
   correlation of that matrix with the groups' (the oracle's) matrix.
 
-The same numbers go to ``compare.json`` beside the plan.
+Runs of one arm with the same seed are one seed: the first (by path) counts, the others are
+listed as repeats. The same numbers go to ``compare.json`` beside the plan.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import json
 import math
 import warnings
 from collections.abc import Sequence
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,16 +53,43 @@ from otshare.experiments.report.common import (
     _plt,
     load_runs,
 )
-from otshare.experiments.report.verdicts import MARGIN, VERDICT_TEXTS, greater
+from otshare.experiments.report.verdicts import (
+    COMPARE_VERDICT_TEXT,
+    MARGIN,
+    MIN_SEEDS,
+    compare_pair,
+    not_computed,
+)
 from otshare.experiments.sweep import write_record
 from otshare.train.progress import short_task
 
-__all__ = ["ArmResults", "build_compare_report", "group_matrix", "is_compare_dir",
-           "load_arms", "pair_verdict", "rank_correlation", "weight_matrix"]
+__all__ = ["ArmResults", "RunCost", "build_compare_report", "check_comparable", "group_matrix",
+           "is_compare_dir", "load_arms", "pair_verdict", "rank_correlation", "run_cost",
+           "weight_matrix"]
 
 REPORT_FILE = "compare.md"
 CONSTANT_WEIGHT_RULES = ("none", "full")
 FINAL_FRAC = 0.2
+TICK_PT = 8
+"""Font size of the weights figure's tick labels and legend (readable at the figure's size)."""
+LABEL_CHARS = 28
+"""Longest task label on the weights figure's axis; longer ones are cut with an ellipsis."""
+
+
+def _abbreviate(label: str, chars: int = LABEL_CHARS) -> str:
+    """A task label (as :func:`~otshare.train.progress.short_task` abbreviates it) for a figure's
+    axis: keyword names that the values explain dropped, then cut to ``chars`` characters (an
+    ellipsis marks the cut).
+
+    >>> _abbreviate("MC:n_goals=2,target_color=red,size=8")
+    'MC:2 goals,red,size=8'
+    >>> _abbreviate("EmptyRoom-TopLeft-v0:size=8-and-a-long-tail", 20)
+    'EmptyRoom-TopLeft-v…'
+    """
+    import re
+
+    label = re.sub(r"n_goals=(\d+)", r"\1 goals", label).replace("target_color=", "")
+    return label if len(label) <= chars else label[:chars - 1] + "…"
 
 
 def is_compare_dir(root: Path) -> bool:
@@ -72,10 +106,21 @@ class ArmResults:
     curve: agg.Curve
     auc: np.ndarray  # (runs, tasks): normalised AUC of the eval return over the whole run
     final: np.ndarray  # (runs, tasks): mean of the last 20% of evaluations
+    repeats: list[Run] = dataclasses.field(default_factory=list)
+    """Further runs of a seed already in ``runs`` (not in the statistics)."""
 
     @property
     def rule(self) -> str:
         return self.runs[0].config.get("sharing", "none")
+
+    @property
+    def n_seeds(self) -> int:
+        return len(self.runs)
+
+    @property
+    def enough_seeds(self) -> bool:
+        """Whether the arm has the seeds (:data:`MIN_SEEDS`) for intervals and verdicts."""
+        return self.n_seeds >= MIN_SEEDS
 
 
 def load_arms(source: Path | Sequence[Run], order: Sequence[str] = ()
@@ -90,12 +135,15 @@ def load_arms(source: Path | Sequence[Run], order: Sequence[str] = ()
     names = [a for a in order if a in by_arm] + [a for a in by_arm if a not in order]
     out = {}
     for name in names:
-        group = sorted(by_arm[name], key=lambda r: r.seed)
+        group, repeats, seen = [], [], set()
+        for r in sorted(by_arm[name], key=lambda r: (r.seed, str(r.path))):
+            (repeats if r.seed in seen else group).append(r)
+            seen.add(r.seed)
         curve = _curve(group)
         if curve is None:
             continue
         out[name] = ArmResults(name, group, curve, _per_run(curve),
-                               _per_run(curve, last_frac=FINAL_FRAC))
+                               _per_run(curve, last_frac=FINAL_FRAC), repeats)
     return out, [r for r in runs if not r.finished]
 
 
@@ -166,15 +214,28 @@ def has_groups(group_ids: Sequence[int]) -> bool:
 
 # --------------------------------------------------------------------------- verdicts
 def pair_verdict(d: agg.CI, a: str, b: str, margin: float = MARGIN) -> str:
-    """Words for the CI of ``A - B``: ``greater`` in both directions."""
-    ab, ba = greater(d, margin), greater(agg.CI(-d.estimate, -d.high, -d.low), margin)
-    if ab == "reproduced":
-        return f"{a} > {b}"
-    if ba == "reproduced":
-        return f"{b} > {a}"
-    if ab == "not reproduced" and ba == "not reproduced":
-        return f"no difference beyond {margin}"
-    return "inconclusive"
+    """Words for the CI of ``A - B``: ``A > B``, ``B > A``, ``A ~ B`` or ``inconclusive``
+    (:func:`~otshare.experiments.report.verdicts.compare_pair`)."""
+    return compare_pair(d, a, b, margin)
+
+
+def _ci(scores: np.ndarray, enough: bool) -> agg.CI:
+    """The mean of ``scores`` (runs, tasks) with its bootstrap CI, or with NaN bounds ("not
+    computed") when the runs are too few seeds."""
+    if enough:
+        return agg.bootstrap_ci(scores, agg.mean, N_BOOT)
+    return agg.CI(agg.mean(scores), math.nan, math.nan)
+
+
+def _cell(ci: agg.CI) -> str:
+    if math.isnan(ci.low):
+        return f"{ci.estimate:.3f} [CI not computed]"
+    return ci.format()
+
+
+def _without_band(curve: agg.Curve) -> agg.Curve:
+    nan = np.full_like(curve.mean, np.nan)
+    return dataclasses.replace(curve, low=nan, high=nan)
 
 
 # --------------------------------------------------------------------------- figures
@@ -183,12 +244,13 @@ def _plot_arms(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequen
     plt = _plt()
     n = len(tasks)
     fig, axes = plt.subplots(1, 1 + n, figsize=(4.2 * (1 + n), 3.6), squeeze=False)
-    _plot_curves(axes[0][0], {a.name: a.curve for a in arms.values()}, "mean over tasks")
+    _plot_curves(axes[0][0], {a.name: a.curve if a.enough_seeds else _without_band(a.curve)
+                              for a in arms.values()}, "mean over tasks")
     for t, ax in enumerate(axes[0][1:]):
         per_task = {}
         for a in arms.values():
             c = a.curve
-            ci = [agg.bootstrap_ci(c.values[:, k, t], agg.mean, N_BOOT) for k in range(c.steps.size)]
+            ci = [_ci(c.values[:, k, t], a.enough_seeds) for k in range(c.steps.size)]
             per_task[a.name] = agg.Curve(c.steps, np.array([x.estimate for x in ci]),
                                          np.array([x.low for x in ci]),
                                          np.array([x.high for x in ci]), c.values[..., t:t + 1],
@@ -201,18 +263,19 @@ def _plot_arms(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequen
     fig.savefig(path, dpi=100)
     plt.close(fig)
     doc.figure(path, root, "evaluation return: mean over tasks (left) and per task, mean over "
-               "seeds with 95% stratified bootstrap CI")
+               f"seeds with 95% stratified bootstrap CI (no band with fewer than {MIN_SEEDS} "
+               "seeds)")
 
 
 def _plot_weights(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequence[str],
                   group_ids: Sequence[int], prefix: str = "") -> dict:
     weighted = {a: r for a, r in arms.items() if r.rule not in CONSTANT_WEIGHT_RULES}
     out = {}
-    if not weighted:
+    if not weighted or len(tasks) < 2:  # one task: no pair of tasks, nothing was shared
         return out
     plt = _plt()
     n = len(tasks)
-    labels = [f"{i}: {short_task(t, True)}" for i, t in enumerate(tasks)]
+    labels = [f"{i}: {_abbreviate(short_task(t, True))}" for i, t in enumerate(tasks)]
     grouped = has_groups(group_ids)
     gm = group_matrix(group_ids)
     fig, axes = plt.subplots(len(weighted), 2, figsize=(11, 3.8 * len(weighted)), squeeze=False)
@@ -225,8 +288,8 @@ def _plot_weights(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Seq
             if np.isfinite(mean[i, j]):
                 ax.text(j, i, f"{mean[i, j]:.2f}", ha="center", va="center", fontsize=7,
                         color="w" if mean[i, j] < 0.6 else "k")
-        ax.set_xticks(range(n), [str(i) for i in range(n)])
-        ax.set_yticks(range(n), labels, fontsize=6)
+        ax.set_xticks(range(n), [str(i) for i in range(n)], fontsize=TICK_PT)
+        ax.set_yticks(range(n), labels, fontsize=TICK_PT)
         ax.set_xlabel("other task j")
         ax.set_title(f"{name}: mean weight, receiver i <- j", fontsize=9)
         fig.colorbar(im, ax=ax, fraction=0.046)
@@ -248,7 +311,8 @@ def _plot_weights(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Seq
         ax.set_ylabel("mean share weight")
         ax.set_title(f"{name}: weight over training (mean over seeds)", fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, ncol=2)
+        ax.tick_params(labelsize=TICK_PT)
+        ax.legend(fontsize=TICK_PT, ncol=2)
         corr = np.array([rank_correlation(m, gm) for m in mats]) if grouped else np.array([])
         out[name] = {"matrix": mean, "per_seed": mats,
                      "rank_correlation": corr if corr.size else None}
@@ -263,26 +327,95 @@ def _plot_weights(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Seq
 
 
 # --------------------------------------------------------------------------- the report
-def _updates_per_s(run: Run) -> float:
-    """Agent-updates per second of training: self updates plus share updates (one per share
-    decision of a sharing rule) over the training time the run logged (evaluation excluded)."""
+@dataclass(frozen=True)
+class RunCost:
+    """What a run cost (seconds of its process; NaN where it was not measured).
+
+    Attributes
+    ----------
+    updates_per_s : float
+        Agent-updates (self updates plus share updates) per second of training time, over the
+        evaluation windows *after* the first window that holds updates: the first update of a
+        process compiles the jitted steps, and a worker that ran an equal run before does not
+        compile again, so only the later windows measure the rule. NaN with fewer than two
+        windows holding updates.
+    warmup_s : float
+        Training time up to the end of the first window with updates (the random-action steps
+        before learning starts and the compilation): depends on the runs the worker ran before.
+    run_s : float
+        The whole run as ``done.json`` has it: the process's start-up (imports, JAX), training,
+        evaluations and the figure; also depends on what the worker ran before.
+    """
+
+    updates_per_s: float
+    warmup_s: float
+    run_s: float
+
+
+def _self_updates(lo: int, hi: int, learning_starts: int, every: int) -> int:
+    """Self-update rounds in agent steps ``lo+1 .. hi``: the steps ``s >= learning_starts`` with
+    ``s % every == 0`` (:func:`otshare.train.round.play_round`).
+
+    >>> _self_updates(0, 40, 20, 1), _self_updates(40, 80, 20, 4), _self_updates(0, 10, 20, 1)
+    (21, 10, 0)
+    """
+    first = max(lo + 1, learning_starts)
+    if hi < first:
+        return 0
+    return hi // every - (first - 1) // every
+
+
+def run_cost(run: Run) -> RunCost:
+    """The cost of ``run`` (:class:`RunCost`) from its ``metrics.csv`` (each window's end
+    ``agent_step`` and cumulative training ``wall_time_s``), ``sharing.csv`` (each window's share
+    ``updates`` per pair), its config (``learning_starts`` and ``update_frequency`` of the
+    learner's hyper-parameters, ``config[config["algo"]]``) and ``done.json``."""
     cfg = run.config
     n = max(len(run.tasks), 1)
-    sac = cfg.get("sac", {})
-    agent_steps = int(cfg.get("total_steps", 0)) // n
-    learn = max(0, agent_steps - int(sac.get("learning_starts", 0)) + 1)
-    self_updates = n * learn // max(int(sac.get("update_frequency", 1)), 1)
-    share = 0 if cfg.get("sharing") == "none" else sum(_f(r.get("updates")) for r in run.sharing)
-    train_time = _f(run.metrics[-1].get("wall_time_s")) if run.metrics else math.nan
-    return (self_updates + share) / train_time if train_time > 0 else math.nan
+    hp = cfg.get(cfg.get("algo", "sac"), {}) or {}
+    starts, every = int(hp.get("learning_starts", 0)), max(int(hp.get("update_frequency", 1)), 1)
+    wall: dict[int, float] = {}
+    for row in run.metrics:
+        step, t = _f(row.get("agent_step")), _f(row.get("wall_time_s"))
+        if not (math.isnan(step) or math.isnan(t)):
+            wall[int(step)] = t
+    share: dict[int, float] = {}
+    if cfg.get("sharing", "none") != "none":
+        for row in run.sharing:
+            step, k = _f(row.get("agent_step")), _f(row.get("updates"))
+            if not (math.isnan(step) or math.isnan(k)):
+                share[int(step)] = share.get(int(step), 0.0) + k
+    steps = sorted(wall)
+    updates = [n * _self_updates(lo, hi, starts, every) + share.get(hi, 0.0)
+               for lo, hi in zip([0] + steps[:-1], steps)]
+    first = next((k for k, u in enumerate(updates) if u > 0), None)
+    rate = warmup = math.nan
+    if first is not None:
+        warmup = wall[steps[first]]
+        time_after = wall[steps[-1]] - warmup
+        if first < len(steps) - 1 and time_after > 0:
+            rate = sum(updates[first + 1:]) / time_after
+    return RunCost(rate, warmup, _wall(run))
 
 
 def _wall(run: Run) -> float:
     path = run.path / "done.json"
     try:
         return float(json.loads(path.read_text()).get("wall_time_s", math.nan))
-    except (OSError, ValueError):
+    except (OSError, ValueError, TypeError):
         return math.nan
+
+
+def _few_seeds_note(doc: _Doc, arms: dict[str, ArmResults]) -> None:
+    few = [a for a in arms.values() if not a.enough_seeds]
+    if few:
+        doc.add(f"Intervals and verdicts need at least {MIN_SEEDS} seeds per rule "
+                "(docs/compare.md); " + ", ".join(f"{a.name} has {a.n_seeds}" for a in few)
+                + ": its numbers are shown, its intervals and verdicts are not computed.", "")
+    repeats = [r for a in arms.values() for r in a.repeats]
+    if repeats:
+        doc.add("Repeated seeds (the same rule, settings and seed as a run counted already; not "
+                "counted again): " + ", ".join(r.name for r in repeats), "")
 
 
 def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResults],
@@ -293,39 +426,55 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
     from otshare.config import parse_groups
 
     group_ids = parse_groups(tuple(plan.get("groups", ())), tuple(tasks))
-    data: dict = {"arms": {}}
+    data: dict = {"arms": {}, "min_seeds": MIN_SEEDS}
+    if len(tasks) < 2:
+        doc.add("One task: there is no other task to share with, so every rule trains it alone "
+                "(as none); differences between the rules are differences between seeds.", "")
+    _few_seeds_note(doc, arms)
     rows = []
     for a in arms.values():
-        auc = agg.bootstrap_ci(a.auc, agg.mean, N_BOOT)
-        fin = agg.bootstrap_ci(a.final, agg.mean, N_BOOT)
-        walls = [_wall(r) for r in a.runs]
-        ups = [_updates_per_s(r) for r in a.runs]
-        rows.append((a.name, len(a.runs), auc.format(), fin.format(), _fmt(_nanmean(walls), 0),
-                     _fmt(_nanmean(ups), 0)))
+        auc, fin = _ci(a.auc, a.enough_seeds), _ci(a.final, a.enough_seeds)
+        costs = [run_cost(r) for r in a.runs]
+        ups = [c.updates_per_s for c in costs]
+        warm = [c.warmup_s for c in costs]
+        walls = [c.run_s for c in costs]
+        rows.append((a.name, a.n_seeds, _cell(auc), _cell(fin), _fmt(_nanmean(ups), 0),
+                     _fmt(_nanmean(warm), 1), _fmt(_nanmean(walls), 0)))
         data["arms"][a.name] = {"seeds": [r.seed for r in a.runs], "auc": auc.__dict__,
                                 "final": fin.__dict__, "auc_per_run": a.auc,
-                                "final_per_run": a.final, "wall_time_s": walls,
-                                "agent_updates_per_s": ups}
-    doc.table(("rule", "seeds", "AUC (whole run)", "final (last 20% of evals)", "s per run",
-               "agent-updates / s"), rows,
-              "the rules: evaluation return, mean over tasks and seeds [95% CI]")
+                                "final_per_run": a.final, "agent_updates_per_s": ups,
+                                "warmup_s": warm, "wall_time_s": walls,
+                                "repeats": [r.name for r in a.repeats]}
+    doc.table(("rule", "seeds", "AUC (whole run)", "final (last 20% of evals)",
+               "agent-updates / s (steady)", "warm-up s (incl. compile)",
+               "s per run (incl. start-up)"), rows,
+              "the rules: evaluation return, mean over tasks and seeds [95% CI]; cost: "
+              "agent-updates per second of training after the first window with updates, "
+              "training time up to the end of that window, and the whole run with its process's "
+              "start-up (the last two depend on the runs a worker ran before; docs/compare.md)")
     _plot_arms(doc, root, arms, tasks, "learning curves", figure_prefix)
     per_task = []
     for a in arms.values():
-        per_task.append([a.name] + [agg.bootstrap_ci(a.auc[:, t], agg.mean, N_BOOT).format()
+        per_task.append([a.name] + [_cell(_ci(a.auc[:, t], a.enough_seeds))
                                     for t in range(a.auc.shape[1])])
     doc.table(["rule"] + [f"{i}: {short_task(t, True)}" for i, t in enumerate(tasks)], per_task,
               "AUC per task [95% CI over seeds]")
     pairs = []
     data["pairs"] = {}
     for x, y in itertools.combinations(list(arms), 2):
-        d = _diff(arms[x].auc, arms[y].auc)
-        v = pair_verdict(d, x, y)
-        pairs.append((f"{x} - {y}", d.format(), v))
+        seeds = min(arms[x].n_seeds, arms[y].n_seeds)
+        if seeds >= MIN_SEEDS:
+            d = _diff(arms[x].auc, arms[y].auc)
+            v = pair_verdict(d, x, y)
+        else:
+            d = agg.CI(float(arms[x].auc.mean() - arms[y].auc.mean()), math.nan, math.nan)
+            v = not_computed(seeds)
+        pairs.append((f"{x} - {y}", _cell(d), v))
         data["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": v}
     if pairs:
         doc.table(("pair", "AUC difference [95% CI]", "verdict"), pairs,
-                  f"pairwise: {VERDICT_TEXTS['greater']} (margin {MARGIN}), in both directions")
+                  f"pairwise on the AUC: {COMPARE_VERDICT_TEXT} (margin {MARGIN}); not computed "
+                  f"with fewer than {MIN_SEEDS} seeds of either rule")
     weights = _plot_weights(doc, root, arms, tasks, group_ids, figure_prefix)
     if weights:
         wrows = []
@@ -333,8 +482,10 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
             m = w["matrix"]
             off = m[~np.eye(len(tasks), dtype=bool)]
             corr = w["rank_correlation"]
-            corr_txt = "-" if corr is None or not np.isfinite(corr).any() else agg.bootstrap_ci(
-                corr[np.isfinite(corr)], agg.mean, N_BOOT).format()
+            if corr is None or not np.isfinite(corr).any():
+                corr_txt = "-"
+            else:
+                corr_txt = _cell(_ci(corr[np.isfinite(corr)], arms[name].enough_seeds))
             wrows.append((name, _fmt(_nanmean(off)), _fmt(np.nanmin(off)), _fmt(np.nanmax(off)),
                           corr_txt))
         doc.table(("rule", "mean weight", "min pair", "max pair",
@@ -359,6 +510,10 @@ def build_compare_report(root: Path) -> Path:
     except (OSError, json.JSONDecodeError) as err:
         raise FileNotFoundError(f"{plan_path} cannot be read ({err}); is {root} the --out of "
                                 "`otshare compare`?") from None
+    if len(plan.get("tasks", [])) < 2:
+        raise ValueError(f"{plan_path} is a comparison of {len(plan.get('tasks', []))} task(s); "
+                         "a comparison needs at least 2 tasks (otshare compare refuses fewer "
+                         "now): report its runs one by one with otshare report RUN_DIR")
     arms, unfinished = load_arms(root, plan.get("arms", []))
     quick = bool(plan.get("quick"))
     doc = _Doc(quick)
