@@ -36,8 +36,37 @@ from otshare.experiments.sweep import (
 )
 from otshare.provenance import command_line, machine_info
 
-__all__ = ["COMPARE_FILE", "RUNS_DIR", "Arm", "arm_of", "check_runnable", "compare",
-           "compare_specs", "make_plan", "parse_arms", "quick_sizes"]
+__all__ = ["COMPARE_FILE", "MIN_TASKS", "RUNS_DIR", "Arm", "arm_of", "check_inputs",
+           "check_runnable", "compare", "compare_specs", "make_plan", "parse_arms", "quick_sizes"]
+
+MIN_TASKS = 2
+"""A comparison compares how tasks share experience: with one task there is nothing to share."""
+
+
+def check_inputs(base, seeds: Sequence[int], out: Path, backend: str = "local",
+                 workers: int | None = None) -> None:
+    """Raise ``ValueError`` (one line) if the comparison cannot run, before anything is written:
+    fewer than :data:`MIN_TASKS` tasks, no seeds, a bad ``--workers`` or ``--backend``, or an
+    ``out`` that is a file or holds an ``otshare train`` run."""
+    from otshare.train.run_dir import RunPaths
+
+    if len(base.tasks) < MIN_TASKS:
+        raise ValueError(f"compare needs at least {MIN_TASKS} tasks (it compares how tasks "
+                         f"share experience), got {len(base.tasks)}: give two or more with "
+                         "--tasks, or a --suite; to train one task use otshare train")
+    if not seeds:
+        raise ValueError("--seeds must be at least 1")
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {workers}")
+    if backend not in ("local", "ray"):
+        raise ValueError(f"--backend must be local or ray, got {backend!r}")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; give a directory")
+    run = RunPaths(out)
+    if run.config.exists() or run.metrics.exists():
+        raise ValueError(f"--out {out} holds an otshare train run (its {run.config.name} or "
+                         f"{run.metrics.name}); choose another --out for the comparison")
 
 
 def check_runnable(base, arms: Sequence[Arm]) -> None:
@@ -73,9 +102,8 @@ def compare(
     from otshare.experiments.report.compare import build_compare_report
 
     arms, seeds = tuple(arms), tuple(seeds)
-    if not seeds:
-        raise ValueError("--seeds must be at least 1")
     out = Path(out)
+    check_inputs(base, seeds, out, backend, workers)  # everything is checked before any write
 
     def conflict(previous: dict) -> str | None:
         if (shared_settings(previous.get("base", {})) != shared_settings(config_json(base))
@@ -85,8 +113,6 @@ def compare(
         return None
 
     previous = read_record(out / COMPARE_FILE, conflict)
-    if not previous and out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} is a file; give a directory")
     check_runnable(base, arms)
     prefix = "quick-" if quick else ""
     specs = compare_specs(base, arms, seeds, out, prefix)
