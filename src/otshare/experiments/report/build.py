@@ -72,19 +72,101 @@ def _header(doc: _Doc, sweep: dict) -> None:
         doc.add("")
 
 
+PER_RUN_KEYS = ("sharing", "share_reward", "seed", "tensorboard")
+"""What differs between the runs of one comparison (the arm and the seed) or does not change a
+run's results (TensorBoard output); every other setting of two runs compared must be equal."""
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = json.dumps(v, sort_keys=True)
+    return out
+
+
+def setting_of(run: Run) -> str:
+    """What a run is, apart from its arm and seed: every setting but :data:`PER_RUN_KEYS` (tasks,
+    groups, budget, learner and its hyper-parameters, evaluation, options), as one string. Runs
+    of one setting are comparable; runs of two settings are never pooled."""
+    return json.dumps({k: v for k, v in run.config.items() if k not in PER_RUN_KEYS},
+                      sort_keys=True)
+
+
+def _differences(settings: Sequence[str]) -> list[str]:
+    """For each setting, the values of the keys in which the settings differ (``k=v, ...``)."""
+    flats = [_flat(json.loads(s)) for s in settings]
+    keys = sorted({k for f in flats for k in f if len({g.get(k) for g in flats}) > 1})
+    return [", ".join(f"{k}={f.get(k, '-')}" for k in keys) for f in flats]
+
+
 def _other_runs(doc: _Doc, root: Path, runs: list[Run]) -> None:
-    """Runs of no thesis experiment: one comparison per task set (rules x seeds)."""
-    by_tasks: dict[tuple, list[Run]] = {}
+    """Runs of no thesis experiment: one comparison per setting (:func:`setting_of`: tasks,
+    budget, learner, ...), its arms x seeds; a repeated seed of an arm counted once."""
+    by_setting: dict[str, list[Run]] = {}
     for r in runs:
         if r.finished:
-            by_tasks.setdefault(r.tasks, []).append(r)
-    for k, (tasks, group) in enumerate(by_tasks.items()):
-        groups = tuple(group[0].config.get("groups", ()))
+            by_setting.setdefault(setting_of(r), []).append(r)
+    differ = dict(zip(by_setting, _differences(list(by_setting)))) if len(by_setting) > 1 else {}
+    for k, (setting, group) in enumerate(by_setting.items()):
+        cfg = group[0].config
+        tasks = group[0].tasks
+        algo = cfg.get("algo", "sac")
+        groups = tuple(cfg.get("groups", ()))
         doc.add(f"## Runs on {len(tasks)} task(s): {', '.join(f'`{t}`' for t in tasks)}", "",
+                f"{cfg.get('total_steps')} total environment steps per run, learner {algo}"
+                + (f"; these runs differ from the other sections' in: {differ[setting]}"
+                   if differ.get(setting) else ""), "",
                 f"{len(group)} run(s): " + ", ".join(r.name for r in group), "")
         arms, _ = load_arms(group)
         plan = {"tasks": list(tasks), "groups": list(groups)}
         compare_sections(doc, root, plan, arms, figure_prefix=f"runs{k}_" if k else "")
+
+
+def _thesis_budgets(name: str) -> tuple[int, int]:
+    """Total steps of a thesis experiment's run in the full and in the quick reproduction."""
+    from otshare.experiments.reproduce import FULL, QUICK
+
+    attr = {"ppo-corner": "ppo_steps", "left-right": "left_right_steps"}.get(
+        name, "multicolor_steps")
+    return getattr(FULL, attr), getattr(QUICK, attr)
+
+
+def _thesis_runs(doc: _Doc, by_exp: dict[str, list[Run]]) -> None:
+    """Keep one budget per thesis section (the most runs; on a tie the larger) and one run per
+    seed and rule; move the others to ``other`` (reported as runs of their own), and say so."""
+    moved = []
+    for name in ("ppo-corner", "left-right", "multicolor"):
+        runs = by_exp.get(name, [])
+        keep, seen = [], set()
+        for part in {len(r.tasks) for r in runs}:  # multicolor: per number of agents
+            mine = [r for r in runs if len(r.tasks) == part]
+            budgets: dict[tuple, list[Run]] = {}
+            for r in mine:
+                budgets.setdefault(tuple(r.config.get(b) for b in thesis.BUDGET_KEYS), []).append(r)
+            best = max(budgets, key=lambda b: (sum(r.finished for r in budgets[b]),
+                                               len(budgets[b]), b[0] or 0))
+            for r in sorted(budgets[best], key=lambda r: str(r.path)):
+                key = (r.tasks, r.config.get("sharing"), r.seed)
+                if key in seen:
+                    moved.append(r)  # a repeated seed: reported with the other runs
+                    continue
+                seen.add(key)
+                keep.append(r)
+            moved += [r for b, rs in budgets.items() if b != best for r in rs]
+            full, quick = _thesis_budgets(name)
+            if best[0] not in (full, quick):
+                doc.add(f"The {name} runs here ({part} task(s)) have {best[0]} total steps, "
+                        f"neither the thesis's {full} nor the quick reproduction's {quick}: "
+                        "their verdicts judge that budget.", "")
+        by_exp[name] = keep
+    if moved:
+        by_exp.setdefault("other", []).extend(moved)
+        doc.add("Runs of a thesis experiment at a second budget, or repeating a seed, are not "
+                "pooled with its section; they are reported among the other runs: "
+                + ", ".join(r.name for r in moved), "")
 
 
 def _sweep_title(experiments: Sequence[str]) -> str:
@@ -146,6 +228,7 @@ def build_report(sweep_dir: Path) -> Path:
         by_exp: dict[str, list[Run]] = {}
         for r in runs:
             by_exp.setdefault(thesis.experiment_of(r), []).append(r)
+        _thesis_runs(doc, by_exp)
         requested = sweep.get("experiments") if sweep else [
             name for name in THESIS_SECTIONS
             if by_exp.get(name) or (name == "toy" and (root / "toy" / "table.json").is_file())]

@@ -71,18 +71,70 @@ PAIRS_4_4 = (("TopLeft", "TopRight"), ("TopLeft", "BottomRight"), ("TopRight", "
              ("TopLeft", "TopLeft"), ("TopRight", "TopRight"), ("BottomRight", "BottomRight"))
 
 
+BUDGET_KEYS = ("total_steps", "eval_every", "eval_episodes")
+"""A run's budget: what ``otshare reproduce`` sizes (full or quick) and a thesis experiment's
+run may change; runs of two budgets are never pooled (the report keeps one per section)."""
+_OUTPUT_KEYS = ("seed", "sharing", "tensorboard")
+
+
+def _thesis_config(name: str, n_tasks: int) -> dict | None:
+    """The settings (``config.json`` as a dict) of a thesis experiment's runs, from its preset."""
+    from otshare.config import config_to_dict
+    from otshare.experiments.presets import get_preset
+
+    preset = {"ppo-corner": "corner-ppo", "left-right": "left-right"}.get(
+        name, f"multicolor-{n_tasks}")
+    try:
+        return json.loads(json.dumps(config_to_dict(get_preset(preset))))
+    except ValueError:  # no preset of that many multi-colour agents
+        return None
+
+
+def has_thesis_settings(run: Run, name: str) -> bool:
+    """Whether ``run`` has the settings of thesis experiment ``name``: its preset's, except the
+    seed, the rule (one of the thesis's) and the budget (:data:`BUDGET_KEYS`); of the learners'
+    and rules' options only those of the run's learner and rule count."""
+    thesis = _thesis_config(name, len(run.tasks))
+    if thesis is None:
+        return False
+    cfg = run.config
+    rules = ("none",) if name == "ppo-corner" else THESIS_RULES
+    if cfg.get("sharing", "none") not in rules:
+        return False
+    algo = thesis["algo"]
+    skip = set(BUDGET_KEYS) | set(_OUTPUT_KEYS) | {"tasks"}
+    skip |= {k for k in ("sac", "ppo", "cds") if k != algo}  # the other learners' options
+    if cfg.get("sharing") != "ot":
+        skip.add("ot")
+    return all(cfg.get(k, v) == v for k, v in thesis.items() if k not in skip)
+
+
 def experiment_of(run: Run) -> str:
     """The thesis experiment a run belongs to (``ppo-corner``, ``left-right``, ``multicolor``), or
-    ``other``."""
+    ``other``: its tasks are the experiment's and its settings the thesis's
+    (:func:`has_thesis_settings`); a run on the thesis's tasks with settings of its own is
+    ``other`` (the report compares it with the runs like it, not with the thesis)."""
+    from otshare.experiments.presets import multicolor_task_labels
+
     tasks = run.tasks
     alone = get_learner(run.config.get("algo", "sac")).kind == "rollout"  # Sec. 4.1.2: PPO
     if alone and len(tasks) == 1 and _corner(tasks[0]):
-        return "ppo-corner"
-    if tasks == ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"):
-        return "left-right"
-    if tasks and all(t.startswith("OTShare/MultiColorRoom-v0") for t in tasks):
-        return "multicolor"
-    return "other"
+        name = "ppo-corner"
+    elif tasks == ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"):
+        name = "left-right"
+    elif len(tasks) in (2, 4, 6) and tasks == multicolor_task_labels(len(tasks)):
+        name = "multicolor"
+    else:
+        return "other"
+    return name if has_thesis_settings(run, name) else "other"
+
+
+def _not_run(runs: list[Run]) -> str:
+    """What a section without results says: "not run", or which runs have no results yet."""
+    if not runs:
+        return "not run"
+    return (f"no results yet: {len(runs)} run(s) of this experiment without a finished "
+            "evaluation (" + ", ".join(r.name for r in runs) + ")")
 
 
 def _corner(task: str) -> str | None:
@@ -156,7 +208,7 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
     by = {s: sorted((r for r in runs if _corner(r.tasks[0]) == s and r.finished),
                     key=lambda r: r.seed) for s in CORNERS}
     if not any(by.values()):
-        doc.add("not run", "")
+        doc.add(_not_run(runs), "")
         return
     seeds = sorted({r.seed for rs in by.values() for r in rs})
     steps = sorted({int(r.config.get("total_steps", 0)) for rs in by.values() for r in rs})
@@ -311,7 +363,7 @@ def section_left_right(doc: _Doc, root: Path, runs: list[Run]) -> None:
               for s in THESIS_RULES}
     curves = {s: c for s in THESIS_RULES if (c := _curve(groups[s])) is not None}
     if not curves:
-        doc.add("not run", "")
+        doc.add(_not_run(runs), "")
         return
     total = float(next(r for g in groups.values() for r in g).config["total_steps"])
     plt = _plt()
@@ -370,7 +422,7 @@ def section_multicolor(doc: _Doc, root: Path, runs: list[Run]) -> None:
     doc.add("## Multi-colour rooms (Sec. 4.2.2, Figures 4.8 and 4.9)", "")
     ks = sorted({len(r.tasks) for r in runs if r.finished})
     if not ks:
-        doc.add("not run", "")
+        doc.add(_not_run(runs), "")
         return
     curves: dict[int, dict[str, agg.Curve]] = {}
     totals = {}
