@@ -260,17 +260,34 @@ def run_report(args: Report) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
+class CompareRunConfig(TrainConfig):
+    """``TrainConfig`` as compare's flags: the settings each run takes from compare's own flags
+    (``sharing``, ``share_reward``, ``seed``: :data:`otshare.experiments.comparison.PER_RUN`) are
+    not flags of compare (hidden from its ``--help``; given anyway, they are an error)."""
+
+    sharing: tyro.conf.Suppress[str] = "ot"
+    share_reward: tyro.conf.Suppress[str] = "source"
+    seed: tyro.conf.Suppress[int] = 0
+
+
+def _as(cls, config: TrainConfig):
+    """``config`` as an instance of ``cls`` (``TrainConfig`` or :class:`CompareRunConfig`)."""
+    return cls(**{f.name: getattr(config, f.name) for f in dataclasses.fields(TrainConfig)})
+
+
+@dataclasses.dataclass(frozen=True)
 class Compare:
     """Compare sharing rules on one task set: every rule x seed, then compare.md with CIs and verdicts.
 
     Give the tasks with --tasks (and their groups with --groups) or take a built-in --suite
     (mt3, mt5, families, conflict, rooms; docs/compare.md), whose tasks, groups, learner and budget
     are the defaults that flags override. Every train flag applies to all runs, except --sharing,
-    --share-reward and --seed, which each run takes from --rules, --share-rewards and --seeds.
-    Finished runs are skipped and killed ones resumed, so the same command continues a comparison.
+    --share-reward and --seed, which compare sets per run from --rules, --share-rewards and
+    --seeds (so they are not flags of compare). Needs at least two tasks. Finished runs are
+    skipped and killed ones resumed, so the same command continues a comparison.
     """
 
-    config: Annotated[TrainConfig, tyro.conf.arg(name="")]
+    config: Annotated[CompareRunConfig, tyro.conf.arg(name="")]
     suite: Optional[str] = None
     """Built-in suite: mt3, mt5 (MOORE's MiniGrid suites), families (known groups), conflict (same observations, different rewards), rooms (small, quick)."""
     rules: str = "none,full,ot"
@@ -284,7 +301,7 @@ class Compare:
     out: Optional[Path] = None
     """Comparison directory (default runs/compare-<suite>-<date>-<time>)."""
     quick: bool = False
-    """A fifth of the steps and at most 2 seeds, labelled QUICK."""
+    """A fifth of the steps (but at least 600 per task) and at most 2 seeds, labelled QUICK (2 seeds: numbers without intervals or verdicts)."""
     backend: Literal["local", "ray"] = "local"
     """local (worker processes on this machine) or ray (needs `pip install ray`)."""
     address: Optional[str] = None
@@ -302,7 +319,7 @@ def run_compare(args: Compare, default: TrainConfig) -> None:
     from otshare.experiments.comparison import parse_arms, quick_sizes
 
     arms = parse_arms(args.rules, args.share_rewards)
-    config = args.config
+    config = _as(TrainConfig, args.config)
     seeds = args.seeds
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
@@ -335,6 +352,8 @@ def _print_compare(report: Path) -> None:
         table.add_column(col, justify="left" if col == "rule" else "right")
 
     def ci(d):
+        if d.get("low") is None or d.get("high") is None:
+            return f"{d['estimate']:.3f} [not computed]"
         return f"{d['estimate']:.3f} [{d['low']:.3f}, {d['high']:.3f}]"
 
     for name, a in arms.items():
@@ -342,7 +361,13 @@ def _print_compare(report: Path) -> None:
     console = Console(width=110)
     console.print(table)
     pairs = plan.get("results", {}).get("pairs", {})
-    decided = [f"{k}: {v['verdict']}" for k, v in pairs.items() if v["verdict"] != "inconclusive"]
+    # a verdict from too few seeds is "not computed (...)": never printed as decided
+    missing = sorted({v["verdict"] for v in pairs.values()
+                      if v["verdict"].startswith("not computed")})
+    decided = [f"{k}: {v['verdict']}" for k, v in pairs.items()
+               if v["verdict"] != "inconclusive" and not v["verdict"].startswith("not computed")]
+    if missing:
+        console.print("verdicts (AUC, 95% CI): " + "; ".join(missing), highlight=False)
     if decided:
         console.print("verdicts (AUC, 95% CI): " + "; ".join(decided), highlight=False)
     figures = report.parent / "figures"
@@ -434,7 +459,8 @@ def main(argv: list[str] | None = None) -> int:
         commands = Union[
             Annotated[Toy, tyro.conf.subcommand("toy")],
             Annotated[Train, tyro.conf.subcommand("train", default=Train(config=default))],
-            Annotated[Compare, tyro.conf.subcommand("compare", default=Compare(config=default))],
+            Annotated[Compare, tyro.conf.subcommand(
+                "compare", default=Compare(config=_as(CompareRunConfig, default)))],
             Annotated[ShowTask, tyro.conf.subcommand("show-task")],
             Annotated[Evaluate, tyro.conf.subcommand("evaluate")],
             Annotated[Reproduce, tyro.conf.subcommand("reproduce")],
