@@ -343,6 +343,7 @@ def _print_compare(report: Path) -> None:
     from rich.table import Table
 
     from otshare.experiments.comparison import COMPARE_FILE
+    from otshare.experiments.report.verdicts import MIN_SEEDS, not_computed
 
     plan = json_module.loads((report.parent / COMPARE_FILE).read_text())
     arms = plan.get("results", {}).get("arms", {})
@@ -361,11 +362,16 @@ def _print_compare(report: Path) -> None:
     console = Console(width=110)
     console.print(table)
     pairs = plan.get("results", {}).get("pairs", {})
-    # a verdict from too few seeds is "not computed (...)": never printed as decided
-    missing = sorted({v["verdict"] for v in pairs.values()
-                      if v["verdict"].startswith("not computed")})
-    decided = [f"{k}: {v['verdict']}" for k, v in pairs.items()
-               if v["verdict"] != "inconclusive" and not v["verdict"].startswith("not computed")]
+    # a verdict from too few seeds is never printed as decided, whatever compare.json holds
+    seeds = {name: len(a["seeds"]) for name, a in arms.items()}
+    missing, decided = set(), []
+    for k, v in pairs.items():
+        n = min((seeds.get(name, 0) for name in k.split(" - ")), default=0)
+        if n < MIN_SEEDS or v["verdict"].startswith("not computed"):
+            missing.add(not_computed(n))
+        elif v["verdict"] != "inconclusive":
+            decided.append(f"{k}: {v['verdict']}")
+    missing = sorted(missing)
     if missing:
         console.print("verdicts (AUC, 95% CI): " + "; ".join(missing), highlight=False)
     if decided:

@@ -111,6 +111,14 @@ def test_the_cli_prints_no_decided_verdict_from_too_few_seeds(tmp_path, capsys):
     assert "ot > none" not in out and "not computed (1 seed; a verdict needs at least" in out
     _print_compare(comparison(tmp_path / "enough", MIN_SEEDS))
     assert "none - ot: ot > none" in capsys.readouterr().out
+    # a compare.json written before this rule (a verdict from one seed) is not printed either
+    plan_path = tmp_path / "few" / "compare.json"
+    plan = json.loads(plan_path.read_text())
+    plan["results"]["pairs"]["none - ot"]["verdict"] = "ot > none"
+    plan_path.write_text(json.dumps(plan))
+    _print_compare(tmp_path / "few" / "compare.md")
+    out = capsys.readouterr().out
+    assert "ot > none" not in out and "not computed (1 seed" in out
 
 
 # --------------------------------------------------------------------------- 2: cost columns
@@ -179,7 +187,7 @@ def test_a_thesis_section_keeps_one_budget(tmp_path):
              agent_steps=(400, 800, 1200, 1600, 2000))
     fake_run(tmp_path / "b", "ot", 1, sac=SACConfig(), total_steps=4000,
              agent_steps=(400, 800, 1200, 1600, 2000))
-    fake_run(tmp_path / "c", "ot", 0, sac=SACConfig(), total_steps=2000,
+    fake_run(tmp_path / "c", "ot", 2, sac=SACConfig(), total_steps=2000,
              agent_steps=(400, 800, 1000))
     text = build_report(tmp_path).read_text()
     fig = text.split("## Left and right rooms", 1)[1].split("\n## ", 1)[0]
@@ -219,7 +227,7 @@ def test_report_of_a_one_task_comparison_is_one_line(tmp_path):
 def test_report_of_a_folder_of_one_task_runs(tmp_path):
     for seed in range(MIN_SEEDS):
         fake_run(tmp_path / f"none-{seed}", "none", seed, tasks=(TASKS[0],))
-        fake_run(tmp_path / f"full-{seed}", "full", seed, tasks=(TASKS[0],), share_updates=0)
+        fake_run(tmp_path / f"ot-{seed}", "ot", seed, tasks=(TASKS[0],))
     text = build_report(tmp_path).read_text()
     assert "One task: there is no other task to share with" in text
 
