@@ -16,7 +16,7 @@ TINY = ["--total-steps", "240", "--eval-every", "40", "--eval-episodes", "1",
 
 def otshare(*args):
     return subprocess.run([sys.executable, "-m", "otshare.cli", *args], capture_output=True,
-                          text=True, timeout=300)
+                          text=True, timeout=300, check=False)
 
 
 def _refused(proc, message):
@@ -59,7 +59,7 @@ def test_report_of_a_one_task_comparison_is_one_line(tmp_path):
 def test_compare_help_lists_only_compares_flags():
     helped = otshare("compare", "--help")
     assert helped.returncode == 0
-    flags = set(re.findall(r"^│ (--[\w.-]+)", helped.stdout, re.M))  # the option lines
+    flags = set(re.findall(r"^│ (--[\w.-]+)", helped.stdout, re.MULTILINE))  # the option lines
     assert {"--rules", "--share-rewards", "--seeds", "--share-with"} <= flags
     assert not {"--sharing", "--share-reward", "--seed"} & flags
     assert "at least 600 per task" in helped.stdout  # --quick's floor

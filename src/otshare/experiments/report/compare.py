@@ -25,12 +25,12 @@ listed as repeats. The same numbers go to ``compare.json`` beside the plan.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
 import warnings
 from collections.abc import Sequence
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,7 +63,7 @@ from otshare.experiments.report.verdicts import (
 from otshare.experiments.sweep import write_record
 from otshare.train.progress import short_task
 
-__all__ = ["ArmResults", "RunCost", "build_compare_report", "check_comparable", "group_matrix",
+__all__ = ["ArmResults", "RunCost", "build_compare_report", "group_matrix",
            "is_compare_dir", "load_arms", "pair_verdict", "rank_correlation", "run_cost",
            "weight_matrix"]
 

@@ -78,10 +78,9 @@ def compare_pair(ci: agg.CI, a: str, b: str, margin: float = MARGIN) -> str:
     """A comparison's verdict on the CI of ``d = A - B`` (:data:`COMPARE_VERDICT_TEXT`):
     ``"A > B"``, ``"B > A"``, ``"A ~ B"`` or ``"inconclusive"``, with the arms' names.
 
-    >>> compare_pair(agg.CI(0.3, 0.1, 0.5), "ot", "none"), compare_pair(agg.CI(-0.3, -0.5, -0.1), "ot", "none")
-    ('ot > none', 'none > ot')
-    >>> compare_pair(agg.CI(0.0, -0.01, 0.01), "ot", "none"), compare_pair(agg.CI(0, -0.1, 0.1), "ot", "none")
-    ('ot ~ none', 'inconclusive')
+    >>> [compare_pair(agg.CI(*ci), "ot", "none") for ci in
+    ...  [(0.3, 0.1, 0.5), (-0.3, -0.5, -0.1), (0.0, -0.01, 0.01), (0.0, -0.1, 0.1)]]
+    ['ot > none', 'none > ot', 'ot ~ none', 'inconclusive']
     """
     if ci.low > 0:
         return f"{a} > {b}"
