@@ -16,7 +16,7 @@ import contextvars
 import dataclasses
 from typing import Any
 
-__all__ = ["active", "checked", "deferred"]
+__all__ = ["active", "checked", "deferred", "unchecked"]
 
 _ACTIVE: contextvars.ContextVar[bool] = contextvars.ContextVar("otshare_checks", default=True)
 
@@ -43,3 +43,10 @@ def checked(obj: Any) -> Any:
         return obj
     fields = {f.name: checked(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
     return dataclasses.replace(obj, **fields)
+
+
+def unchecked(cls, **kwargs):
+    """``cls(**kwargs)`` without its checks: a record of a run that is not trained here (the fake
+    runs of the report tests, whose budgets are too small to train)."""
+    with deferred():
+        return cls(**kwargs)

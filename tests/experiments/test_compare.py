@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from otshare import checks
 from otshare.config import TrainConfig, config_to_dict
 from otshare.experiments.compare import Arm, parse_arms
 from otshare.experiments.report.beyond import beyond_claims
@@ -127,7 +128,7 @@ def test_every_arm_and_seed_has_its_own_run_folder(tmp_path):
 
 # --------------------------------------------------------------------------- beyond claims
 def _fake_run(write_run, root, name, tasks, sharing, label, seed, curves, weights=None):
-    cfg = TrainConfig(tasks=tasks, sharing="none", seed=seed, total_steps=100 * len(tasks))
+    cfg = checks.unchecked(TrainConfig, tasks=tasks, sharing="none", seed=seed, total_steps=100 * len(tasks))
     cfg = {**config_to_dict(cfg), "sharing": sharing, "share_reward": label}
     steps = np.arange(1, 11) * 10
     metrics = [{"task": t, "task_index": i, "agent_step": s, "total_step": s * len(tasks),

@@ -7,6 +7,7 @@ import re
 import numpy as np
 import pytest
 
+from otshare import checks
 from otshare.config import TrainConfig
 from otshare.experiments import aggregate as agg
 from otshare.experiments.report.common import N_BOOT
@@ -25,7 +26,7 @@ def _value(seed, task, k):
 
 def _write(write_run, root):
     for seed in SEEDS:
-        cfg = TrainConfig(tasks=TASKS, sharing="none", seed=seed, total_steps=100 * len(TASKS))
+        cfg = checks.unchecked(TrainConfig, tasks=TASKS, sharing="none", seed=seed, total_steps=100 * len(TASKS))
         metrics = [{"task": t, "task_index": i, "agent_step": s, "total_step": s * len(TASKS),
                     "eval_return": _value(seed, i, k), "wall_time_s": 1.0}
                    for k, s in enumerate(STEPS) for i, t in enumerate(TASKS)]

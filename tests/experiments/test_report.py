@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from otshare import checks
 from otshare.config import TrainConfig
 from otshare.experiments.report import build_report
 from otshare.experiments.reproduce import CORNER_TASKS
@@ -23,7 +24,7 @@ def _run(write_run, root, name, config, curves, sharing=None, done=True):
 
 
 def _sac(tasks, sharing, seed):
-    return TrainConfig(tasks=tasks, sharing=sharing, seed=seed, total_steps=int(STEPS[-1]))
+    return checks.unchecked(TrainConfig, tasks=tasks, sharing=sharing, seed=seed, total_steps=int(STEPS[-1]))
 
 
 def _left_right(write_run, root):
@@ -64,7 +65,7 @@ def _ppo(write_run, root):
     for setting, task in CORNER_TASKS.items():
         goal = {"TopLeft": (1, 1), "TopRight": (5, 1), "BottomRight": (5, 5)}[setting]
         for seed, ret in ((456, 0.96), (579, 0.0 if setting == "TopRight" else 0.97)):
-            cfg = TrainConfig(tasks=(task,), algo="ppo", sharing="none", seed=seed,
+            cfg = checks.unchecked(TrainConfig, tasks=(task,), algo="ppo", sharing="none", seed=seed,
                               total_steps=1200, eval_episodes=100)
             d = write_run(root / f"quick-ppo-{setting}-s{seed}", cfg,
                           [{"task": task, "task_index": 0, "agent_step": 1200, "total_step": 1200,
@@ -154,18 +155,20 @@ def test_partial_sweep_and_errors(tmp_path, write_run):
     # only an unfinished left-right run: reported as left out, every experiment "not run"
     tasks = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
     _run(write_run, tmp_path / "left-right", "left-right-ot-s0",
-         TrainConfig(tasks=tasks, total_steps=10 * int(STEPS[-1])), np.ones((2, STEPS.size)),
+         checks.unchecked(TrainConfig, tasks=tasks, total_steps=10 * int(STEPS[-1])), np.ones((2, STEPS.size)),
          done=False)
     text = build_report(tmp_path).read_text()
     assert "QUICK" not in text
     assert "1 unfinished run(s) left out" in text
-    assert text.count("not run") == 1  # left-right has a run, but no finished one
+    # left-right has a run, but no finished one: it is named, not called "not run"
+    assert "no results yet: 1 run(s)" in text and "not run" not in text
     # a reproduction reports what it was asked to run, and only that
     (tmp_path / "sweep.json").write_text(json.dumps({"experiments": ["toy", "left-right"]}))
     text = build_report(tmp_path).read_text()
     assert text.startswith("# otshare: reproduction of the thesis experiments")
     assert "## Toy example" in text and "## Left and right rooms" in text
-    assert "## Multi-colour" not in text and text.count("not run") == 2
+    assert "## Multi-colour" not in text and text.count("not run") == 1  # toy; left-right named
+    assert "no results yet: 1 run(s)" in text
     # a sweep of the beyond experiment alone is not called a reproduction of the thesis
     (tmp_path / "sweep.json").write_text(json.dumps({"experiments": ["beyond"], "quick": True}))
     (tmp_path / "beyond").mkdir()
@@ -175,7 +178,7 @@ def test_partial_sweep_and_errors(tmp_path, write_run):
 
 def test_single_run_directory(tmp_path, write_run):
     tasks = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
-    d = _run(write_run, tmp_path, "run", TrainConfig(tasks=tasks, total_steps=int(STEPS[-1])),
+    d = _run(write_run, tmp_path, "run", checks.unchecked(TrainConfig, tasks=tasks, total_steps=int(STEPS[-1])),
              np.ones((2, STEPS.size)), done=False)
     text = build_report(d).read_text()
     assert "## Run run" in text and (d / "figures" / "learning_curve.png").is_file()

@@ -40,6 +40,7 @@ def test_a_run_killed_before_its_end_is_unfinished_and_resume_finishes_it(tmp_pa
     monkeypatch.undo()
     resume(out, progress=False)
     assert is_finished(out) and paths.curve.is_file()
+    assert run_dir.read_done(out)["wall_time_s"] > 0  # the finishing invocation's time
     assert read_rows(paths.metrics) == rows  # nothing trained again, nothing lost
     with pytest.raises(FileExistsError, match="already holds a finished run"):
         train(TINY, out, progress=False)

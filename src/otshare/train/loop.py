@@ -159,14 +159,16 @@ def run_replay(config: TrainConfig, paths: RunPaths, state: RunState, labels: li
 
 
 # --------------------------------------------------------------------------- the run's end
-def finish(paths: RunPaths, rows: list[dict], labels: list[str], progress: bool) -> None:
-    """The end of a run: its learning-curve figure, then ``done.json`` (the run is finished);
-    on the console a summary per task and the files written."""
+def finish(paths: RunPaths, rows: list[dict], labels: list[str], progress: bool,
+           wall_time_s: float | None = None) -> None:
+    """The end of a run: its learning-curve figure, then ``done.json`` (the run is finished, with
+    this invocation's ``wall_time_s``); on the console a summary per task and the files
+    written."""
     from otshare.train.plots import plot_learning_curve
     from otshare.train.progress import print_summary
 
     plot_learning_curve(rows, labels, paths.curve, paths.root.name)
-    run_dir.mark_finished(paths)
+    run_dir.mark_finished(paths, **({} if wall_time_s is None else {"wall_time_s": wall_time_s}))
     if progress:
         print_summary(rows, labels, [paths.config, paths.metrics, paths.sharing,
                                      paths.checkpoint, paths.curve, paths.tensorboard])
@@ -192,6 +194,7 @@ def train(config: TrainConfig, out: Path, progress: bool = True,
 
     Everything is checked (tasks, spaces, relabelling, TensorBoard's package) before anything is
     written, so a refused run leaves no folder behind."""
+    started = time.perf_counter()
     if config.tensorboard:
         tensorboard_class()
     paths = RunPaths(Path(out))
@@ -207,13 +210,14 @@ def train(config: TrainConfig, out: Path, progress: bool = True,
     paths.root.mkdir(parents=True, exist_ok=True)
     save_config(config, paths.config)
     paths.manifest.write_text(json.dumps(_manifest(config), indent=2) + "\n")
-    _run(config, paths, state, labels, progress, on_eval, relabel)
+    _run(config, paths, state, labels, progress, on_eval, relabel, started)
     return paths.root
 
 
 def resume(run_dir_: Path, progress: bool = True, on_eval: Callback | None = None) -> Path:
     """Continue the run in ``run_dir_`` from its last checkpoint (or from the start if it has
     none); a run that reached its last step but was killed before its end is finished."""
+    started = time.perf_counter()
     paths = RunPaths(Path(run_dir_))
     config = read_run_config(paths)
     labels = [s.label for s in config.task_specs]
@@ -228,17 +232,19 @@ def resume(run_dir_: Path, progress: bool = True, on_eval: Callback | None = Non
             state = load_state(paths, config)
             run_dir.write_rows(paths.metrics, state.rows, "w")
             run_dir.write_rows(paths.sharing, state.share_rows, "w")
-    _run(config, paths, state, labels, progress, on_eval, relabel)
+    _run(config, paths, state, labels, progress, on_eval, relabel, started)
     return paths.root
 
 
 def _run(config: TrainConfig, paths: RunPaths, state: RunState | None, labels: list[str],
-         progress: bool, on_eval: Callback | None, relabel: Relabel | None) -> None:
-    """Train what is left of the run, then :func:`finish` it."""
+         progress: bool, on_eval: Callback | None, relabel: Relabel | None,
+         started: float) -> None:
+    """Train what is left of the run, then :func:`finish` it (``started``: this invocation's
+    ``time.perf_counter()`` at its start)."""
     if state is None:  # a rollout learner: each task alone
         rows = run_rollout(config, paths, labels, progress)
     else:
         if state.agent_step < config.agent_steps:
             state = run_replay(config, paths, state, labels, progress, on_eval, relabel)
         rows = state.rows
-    finish(paths, rows, labels, progress)
+    finish(paths, rows, labels, progress, time.perf_counter() - started)
