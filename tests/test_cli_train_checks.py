@@ -29,8 +29,6 @@ def _error(capsys, argv) -> str:
     (["train", "--algo", "ppo", "--sharing", "full"], "ppo trains each task alone"),
     (["train", "--preset", "tiny", "--config-file", "x.json"],
      "--preset and --config-file both give the defaults"),
-    (["train", "--sac.batch-size", "5000", "--sac.buffer-size", "500"],
-     "batch_size (5000) is larger than buffer_size (500)"),
 ])
 def test_bad_train_values_are_one_line_errors_naming_the_field(argv, message, capsys, tmp_path,
                                                                monkeypatch):
@@ -56,6 +54,10 @@ def test_odd_settings_warn_on_stderr(capsys, tmp_path):
                    "agents train side by side on the same task (and share with each other)\n")
     assert main(["train", "--tasks", "OTShare/Room-Left-v0", "--save-config", str(saved)]) == 0
     assert "one task and rule 'ot': there is no other task" in capsys.readouterr().err
+    assert main(["train", "--sac.batch-size", "5000", "--sac.buffer-size", "500",
+                 "--save-config", str(saved)]) == 0
+    assert "otshare: warning: sac's batch_size (5000) is larger than its buffer_size (500)" in (
+        capsys.readouterr().err)
 
 
 @pytest.mark.slow

@@ -27,10 +27,13 @@ def test_a_learner_that_trains_alone_refuses_a_sharing_rule():
     TrainConfig(tasks=ROOMS, algo="ppo", sharing="none")
 
 
-def test_a_batch_larger_than_the_buffer_is_an_error():
-    with pytest.raises(ValueError, match=r"batch_size \(5000\) is larger than buffer_size \(500\)"):
-        SACConfig(batch_size=5000, buffer_size=500)
-    SACConfig(batch_size=500, buffer_size=500)
+def test_a_batch_larger_than_the_buffer_warns():
+    config = TrainConfig(tasks=ROOMS, sac=SACConfig(batch_size=5000, buffer_size=500))
+    assert config.warnings() == [
+        "sac's batch_size (5000) is larger than its buffer_size (500): every batch repeats the "
+        "buffer's transitions, at the cost of a full batch; lower --sac.batch-size or raise "
+        "--sac.buffer-size"]
+    assert TrainConfig(tasks=ROOMS, sac=SACConfig(batch_size=500, buffer_size=500)).warnings() == []
 
 
 @pytest.mark.parametrize("groups", [("0+",), ("+1",), ("0++1",)])

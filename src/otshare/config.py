@@ -207,6 +207,13 @@ class TrainConfig:
         if len(self.tasks) == 1 and self.sharing != "none":
             out.append(f"one task and rule {self.sharing!r}: there is no other task to share "
                        "with, so the run trains alone (as --sharing none)")
+        learner = LEARNERS[self.algo]
+        hp = learner.hyper(self)
+        if learner.shares and hp.batch_size > hp.buffer_size:
+            out.append(f"{self.algo}'s batch_size ({hp.batch_size}) is larger than its "
+                       f"buffer_size ({hp.buffer_size}): every batch repeats the buffer's "
+                       f"transitions, at the cost of a full batch; lower --{self.algo}.batch-size "
+                       f"or raise --{self.algo}.buffer-size")
         twice = sorted({t for t in self.tasks if self.tasks.count(t) > 1})
         if twice:
             out.append(f"task {twice[0]!r} is given more than once: its agents train side by side "

@@ -17,6 +17,39 @@ __all__ = ["DQNConfig", "Encoder", "PPOConfig", "SACConfig"]
 Encoder = Literal["flat", "conv"]
 
 
+def _positive(cfg, names: tuple[str, ...]) -> None:
+    for name in names:
+        if not getattr(cfg, name) > 0:
+            raise ValueError(f"{type(cfg).__name__}.{name} must be > 0, got {getattr(cfg, name)!r}")
+
+
+def _unit(cfg, names: tuple[str, ...]) -> None:
+    for name in names:
+        if not 0.0 <= getattr(cfg, name) <= 1.0:
+            raise ValueError(f"{type(cfg).__name__}.{name} must be in [0, 1], got "
+                             f"{getattr(cfg, name)}")
+
+
+def _network(cfg) -> None:
+    name = type(cfg).__name__
+    if cfg.encoder not in ("flat", "conv"):
+        raise ValueError(f"{name}.encoder must be 'flat' or 'conv', got {cfg.encoder!r}")
+    if not cfg.hidden_sizes or any(h <= 0 for h in cfg.hidden_sizes):
+        raise ValueError(f"{name}.hidden_sizes must be positive widths, got {cfg.hidden_sizes}")
+
+
+def _replay(cfg) -> None:
+    """The checks of a replay learner's replay settings."""
+    name = type(cfg).__name__
+    if cfg.buffer_size < cfg.n_step:
+        raise ValueError(f"{name}.buffer_size ({cfg.buffer_size}) must be >= n_step "
+                         f"({cfg.n_step}): an n-step row is extended for n - 1 steps")
+    if cfg.learning_starts < 0:
+        raise ValueError(f"{name}.learning_starts must be >= 0, got {cfg.learning_starts}")
+    if not 0.0 < cfg.tau <= 1.0:
+        raise ValueError(f"{name}.tau must be in (0, 1], got {cfg.tau}")
+
+
 @dataclasses.dataclass(frozen=True)
 class SACConfig:
     """Discrete-SAC hyper-parameters; defaults are the thesis's Table 4.5."""
@@ -61,36 +94,11 @@ class SACConfig:
     def __post_init__(self) -> None:
         if not checks.active():  # parsing the command line: checked once parsed
             return
-        positive = ("buffer_size", "batch_size", "update_frequency", "n_step",
-                    "q_lr", "policy_lr", "alpha_lr", "adam_eps", "target_network_frequency",
-                    "alpha")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"SACConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        if self.buffer_size < self.n_step:
-            raise ValueError(f"SACConfig.buffer_size ({self.buffer_size}) must be >= n_step "
-                             f"({self.n_step}): an n-step row is extended for n - 1 steps")
-        if self.batch_size > self.buffer_size:
-            raise ValueError(f"SACConfig.batch_size ({self.batch_size}) is larger than "
-                             f"buffer_size ({self.buffer_size}): every batch would repeat the "
-                             "buffer's transitions; lower --sac.batch-size or raise "
-                             "--sac.buffer-size")
-        if self.learning_starts < 0:
-            raise ValueError(f"SACConfig.learning_starts must be >= 0, got {self.learning_starts}")
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ValueError(f"SACConfig.gamma must be in [0, 1], got {self.gamma}")
-        if not 0.0 < self.tau <= 1.0:
-            raise ValueError(f"SACConfig.tau must be in (0, 1], got {self.tau}")
-        if not 0.0 <= self.target_entropy_scale <= 1.0:
-            raise ValueError(
-                f"SACConfig.target_entropy_scale must be in [0, 1], got {self.target_entropy_scale}"
-            )
-        if self.encoder not in ("flat", "conv"):
-            raise ValueError(f"SACConfig.encoder must be 'flat' or 'conv', got {self.encoder!r}")
-        if not self.hidden_sizes or any(h <= 0 for h in self.hidden_sizes):
-            raise ValueError(
-                f"SACConfig.hidden_sizes must be positive widths, got {self.hidden_sizes}"
-            )
+        _positive(self, ("buffer_size", "batch_size", "update_frequency", "n_step", "q_lr",
+                         "policy_lr", "alpha_lr", "adam_eps", "target_network_frequency", "alpha"))
+        _replay(self)
+        _unit(self, ("gamma", "target_entropy_scale"))
+        _network(self)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,14 +139,9 @@ class PPOConfig:
     def __post_init__(self) -> None:
         if not checks.active():  # parsing the command line: checked once parsed
             return
-        positive = ("num_steps", "update_epochs", "minibatch_size",
-                    "learning_rate", "adam_eps", "clip_coef", "max_grad_norm")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"PPOConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("gamma", "gae_lambda"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"PPOConfig.{name} must be in [0, 1], got {getattr(self, name)}")
+        _positive(self, ("num_steps", "update_epochs", "minibatch_size", "learning_rate",
+                         "adam_eps", "clip_coef", "max_grad_norm"))
+        _unit(self, ("gamma", "gae_lambda"))
         for name in ("vf_coef", "ent_coef"):
             if getattr(self, name) < 0:
                 raise ValueError(f"PPOConfig.{name} must be >= 0, got {getattr(self, name)}")
@@ -198,26 +201,9 @@ class DQNConfig:
     def __post_init__(self) -> None:
         if not checks.active():  # parsing the command line: checked once parsed
             return
-        positive = ("buffer_size", "batch_size", "update_frequency", "n_step", "learning_rate",
-                    "adam_eps", "max_grad_norm", "target_network_frequency",
-                    "exploration_updates")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"DQNConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        if self.batch_size > self.buffer_size:
-            raise ValueError(f"DQNConfig.batch_size ({self.batch_size}) is larger than "
-                             f"buffer_size ({self.buffer_size}); lower --dqn.batch-size or "
-                             "raise --dqn.buffer-size")
-        if self.learning_starts < 0:
-            raise ValueError(f"DQNConfig.learning_starts must be >= 0, got {self.learning_starts}")
-        for name in ("gamma", "epsilon_start", "epsilon_end"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"DQNConfig.{name} must be in [0, 1], got {getattr(self, name)}")
-        if not 0.0 < self.tau <= 1.0:
-            raise ValueError(f"DQNConfig.tau must be in (0, 1], got {self.tau}")
-        if self.encoder not in ("flat", "conv"):
-            raise ValueError(f"DQNConfig.encoder must be 'flat' or 'conv', got {self.encoder!r}")
-        if not self.hidden_sizes or any(h <= 0 for h in self.hidden_sizes):
-            raise ValueError(f"DQNConfig.hidden_sizes must be positive widths, got "
-                             f"{self.hidden_sizes}")
-
+        _positive(self, ("buffer_size", "batch_size", "update_frequency", "n_step",
+                         "learning_rate", "adam_eps", "max_grad_norm", "target_network_frequency",
+                         "exploration_updates"))
+        _replay(self)
+        _unit(self, ("gamma", "epsilon_start", "epsilon_end"))
+        _network(self)
