@@ -519,6 +519,8 @@ def build_compare_report(root: Path) -> Path:
     doc = _Doc(quick)
     doc.add(f"# {_title(plan)}" + (" (QUICK: reduced seeds and steps)" if quick else ""), "")
     base = plan.get("base", {})
+    algo = base.get("algo", "sac")
+    hp = base.get(algo, {}) or {}  # the learner's hyper-parameters
     n = max(len(plan.get("tasks", [])), 1)
     wall = plan.get("wall_time_s")
     m = plan.get("machine", {})
@@ -527,10 +529,9 @@ def build_compare_report(root: Path) -> Path:
             f"- rules: {', '.join(plan.get('arms', []))}; seeds: "
             f"{', '.join(map(str, plan.get('seeds', [])))}",
             f"- {base.get('total_steps')} environment steps in all "
-            f"({int(base.get('total_steps', 0)) // n} per task); learner: SAC "
-            f"(n_step {base.get('sac', {}).get('n_step', 1)}, buffer "
-            f"{base.get('sac', {}).get('buffer_size')}, learning starts "
-            f"{base.get('sac', {}).get('learning_starts')}); share with "
+            f"({int(base.get('total_steps', 0)) // n} per task); learner: {algo.upper()} "
+            f"(n_step {hp.get('n_step', 1)}, buffer {hp.get('buffer_size')}, learning starts "
+            f"{hp.get('learning_starts')}); share with "
             f"{base.get('share_with')}; {base.get('eval_episodes')} evaluation episodes every "
             f"{base.get('eval_every')} steps per task",
             f"- run {plan.get('first_started')} to {plan.get('finished')}, "
