@@ -82,3 +82,15 @@ def test_quiet_training_prints_nothing_and_evaluate_scores_the_run(capsys, tmp_p
     assert "is not a task of this run" in line
     line = _error(capsys, ["evaluate", str(tmp_path / "nothing")])
     assert "is not a run directory" in line
+
+
+@pytest.mark.slow
+def test_a_ppo_run_shows_what_it_does_task_by_task(capsys, tmp_path):
+    assert main(["train", "--algo", "ppo", "--tasks", "OTShare/Room-Left-v0",
+                 "OTShare/Room-Right-v0", "--total-steps", "256", "--ppo.num-steps", "64",
+                 "--out", str(tmp_path / "run")]) == 0
+    err = capsys.readouterr().err
+    assert "otshare train: 2 tasks (Room-Left-v0, Room-Right-v0); no sharing; PPO" in err
+    assert err.index("task 1 of 2, OTShare/Room-Left-v0: training 128 steps") < err.index(
+        "task 2 of 2, OTShare/Room-Right-v0: training 128 steps")
+    assert "OTShare/Room-Right-v0: eval return" in err

@@ -133,12 +133,16 @@ def run_rollout(config, paths: run_dir.RunPaths, labels: list[str], progress: bo
     learner = learner_of(config)
     module, hp = learner.load(), learner.hyper(config)
     done = tasks_done(paths)
+    if progress:
+        from otshare.train.progress import describe
+
+        print(describe(config, paths.root, config.agent_steps if done else None), file=sys.stderr)
     for i, spec in enumerate(config.task_specs):
         if i in done:
             continue
         if progress:
-            print(f"  {labels[i]}: training {config.agent_steps} steps ({learner.name}, alone)",
-                  file=sys.stderr)
+            print(f"  task {i + 1} of {len(labels)}, {labels[i]}: training {config.agent_steps} "
+                  f"steps ({learner.name}, alone)", file=sys.stderr)
         env = make_task_env(spec)
         t0 = time.perf_counter()
         state, history = train_task(module, env, hp, seed=env_seed(config.seed, i),

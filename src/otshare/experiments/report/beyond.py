@@ -116,9 +116,9 @@ def beyond_claims(suite: str, tasks: list[str], group_ids: tuple[int, ...],
 def section_beyond(doc: _Doc, root: Path) -> list[Claim]:
     """Add the experiment's section (one compare report per suite, then the claims); return the
     claims (empty, and the section omitted, if the experiment was not run)."""
-    from otshare.config import parse_groups
-
     import json
+
+    from otshare.config import parse_groups
 
     base = Path(root) / EXPERIMENT
     dirs = [base / e.suite for e in PLAN if (base / e.suite / COMPARE_FILE).is_file()]

@@ -16,7 +16,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from otshare.experiments.report import thesis
+from otshare.experiments.report import thesis, thesis_ppo
 from otshare.experiments.report.beyond import WORDS, section_beyond
 from otshare.experiments.report.common import (
     N_BOOT,
@@ -235,7 +235,7 @@ def build_report(sweep_dir: Path) -> Path:
         if "toy" in requested:
             thesis.section_toy(doc, root)
         if "ppo-corner" in requested:
-            thesis.section_ppo(doc, root, by_exp.get("ppo-corner", []))
+            thesis_ppo.section_ppo(doc, root, by_exp.get("ppo-corner", []))
         if "left-right" in requested:
             thesis.section_left_right(doc, root, by_exp.get("left-right", []))
         if "multicolor" in requested:

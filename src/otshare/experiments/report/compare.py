@@ -29,7 +29,6 @@ import dataclasses
 import itertools
 import json
 import math
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,7 +44,6 @@ from otshare.experiments.report.common import (
     _curve,
     _diff,
     _Doc,
-    _f,
     _fmt,
     _jsonable,
     _per_run,
@@ -53,6 +51,7 @@ from otshare.experiments.report.common import (
     _plt,
     load_runs,
 )
+from otshare.experiments.report.costs import RunCost, run_cost
 from otshare.experiments.report.verdicts import (
     COMPARE_VERDICT_TEXT,
     MARGIN,
@@ -60,38 +59,25 @@ from otshare.experiments.report.verdicts import (
     compare_pair,
     not_computed,
 )
+from otshare.experiments.report.weights import (
+    CONSTANT_WEIGHT_RULES,
+    group_matrix,
+    has_groups,
+    nanmean,
+    plot_weights,
+    rank_correlation,
+    weight_matrix,
+    weight_series,
+)
 from otshare.experiments.sweep import write_record
 from otshare.train.progress import short_task
 
-__all__ = ["ArmResults", "RunCost", "build_compare_report", "group_matrix",
-           "is_compare_dir", "load_arms", "pair_verdict", "rank_correlation", "run_cost",
-           "weight_matrix"]
+__all__ = ["CONSTANT_WEIGHT_RULES", "ArmResults", "RunCost", "build_compare_report",
+           "group_matrix", "has_groups", "is_compare_dir", "load_arms", "pair_verdict",
+           "rank_correlation", "run_cost", "weight_matrix", "weight_series"]
 
 REPORT_FILE = "compare.md"
-CONSTANT_WEIGHT_RULES = ("none", "full")
 FINAL_FRAC = 0.2
-TICK_PT = 8
-"""Font size of the weights figure's tick labels and legend (readable at the figure's size)."""
-LABEL_CHARS = 28
-"""Longest task label on the weights figure's axis; longer ones are cut with an ellipsis."""
-
-
-def _abbreviate(label: str, chars: int = LABEL_CHARS) -> str:
-    """A task label (as :func:`~otshare.train.progress.short_task` abbreviates it) for a figure's
-    axis: keyword names that the values explain dropped, then cut to ``chars`` characters (an
-    ellipsis marks the cut).
-
-    >>> _abbreviate("MC:n_goals=2,target_color=red,size=8")
-    'MC:2 goals,red,size=8'
-    >>> _abbreviate("EmptyRoom-TopLeft-v0:size=8-and-a-long-tail", 20)
-    'EmptyRoom-TopLeft-v…'
-    """
-    import re
-
-    label = re.sub(r"n_goals=(\d+)", r"\1 goals", label).replace("target_color=", "")
-    return label if len(label) <= chars else label[:chars - 1] + "…"
-
-
 def is_compare_dir(root: Path) -> bool:
     """Whether ``root`` is a comparison directory (it holds ``compare.json``)."""
     return (Path(root) / COMPARE_FILE).is_file()
@@ -148,71 +134,6 @@ def load_arms(source: Path | Sequence[Run], order: Sequence[str] = ()
 
 
 # --------------------------------------------------------------------------- weights
-def weight_matrix(run: Run, tasks: Sequence[str]) -> np.ndarray:
-    """(n, n) mean share weight over the run, ``[i, j]`` = receiver i, other task j (weighted by
-    the number of share decisions of each window); NaN on the diagonal and for pairs never drawn."""
-    index = {t: i for i, t in enumerate(tasks)}
-    total = np.zeros((len(tasks), len(tasks)))
-    count = np.zeros_like(total)
-    for row in run.sharing:
-        i, j = index.get(row.get("task")), index.get(row.get("other"))
-        w, n = _f(row.get("share_weight")), _f(row.get("updates"))
-        if i is None or j is None or math.isnan(w) or math.isnan(n):
-            continue
-        total[i, j] += w * n
-        count[i, j] += n
-    with np.errstate(invalid="ignore"):
-        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
-
-
-def weight_series(run: Run, tasks: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Steps (k,) and weights (k, n, n) per logging window (NaN where a pair was not drawn)."""
-    index = {t: i for i, t in enumerate(tasks)}
-    steps = sorted({_f(r.get("total_step")) for r in run.sharing})
-    pos = {s: k for k, s in enumerate(steps)}
-    out = np.full((len(steps), len(tasks), len(tasks)), np.nan)
-    for row in run.sharing:
-        i, j = index.get(row.get("task")), index.get(row.get("other"))
-        if i is not None and j is not None:
-            out[pos[_f(row.get("total_step"))], i, j] = _f(row.get("share_weight"))
-    return np.asarray(steps), out
-
-
-def _nanmean(x, axis=None):
-    """``np.nanmean`` without its warning for all-NaN slices (the diagonal): NaN there."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmean(x, axis=axis)
-
-
-def group_matrix(group_ids: Sequence[int]) -> np.ndarray:
-    """The oracle's weights: 1 where two tasks share a group, 0 across; NaN on the diagonal."""
-    g = np.asarray(group_ids)
-    m = (g[:, None] == g[None, :]).astype(float)
-    np.fill_diagonal(m, np.nan)
-    return m
-
-
-def rank_correlation(matrix: np.ndarray, groups: np.ndarray) -> float:
-    """Spearman's rank correlation of the off-diagonal entries of a weight matrix with those of
-    the groups' matrix (NaN if either is constant there or entries are missing)."""
-    from scipy.stats import spearmanr
-
-    mask = ~np.isnan(groups) & ~np.isnan(matrix)
-    x, y = matrix[mask], groups[mask]
-    if x.size < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
-        return math.nan
-    return float(spearmanr(x, y).statistic)
-
-
-def has_groups(group_ids: Sequence[int]) -> bool:
-    """Whether declared groups give the oracle matrix both values (some pair within, some across)."""
-    m = group_matrix(group_ids)
-    vals = m[~np.isnan(m)]
-    return vals.size > 0 and np.ptp(vals) > 0
-
-
-# --------------------------------------------------------------------------- verdicts
 def pair_verdict(d: agg.CI, a: str, b: str, margin: float = MARGIN) -> str:
     """Words for the CI of ``A - B``: ``A > B``, ``B > A``, ``A ~ B`` or ``inconclusive``
     (:func:`~otshare.experiments.report.verdicts.compare_pair`)."""
@@ -267,145 +188,7 @@ def _plot_arms(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequen
                "seeds)")
 
 
-def _plot_weights(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequence[str],
-                  group_ids: Sequence[int], prefix: str = "") -> dict:
-    weighted = {a: r for a, r in arms.items() if r.rule not in CONSTANT_WEIGHT_RULES}
-    out = {}
-    if not weighted or len(tasks) < 2:  # one task: no pair of tasks, nothing was shared
-        return out
-    plt = _plt()
-    n = len(tasks)
-    labels = [f"{i}: {_abbreviate(short_task(t, True))}" for i, t in enumerate(tasks)]
-    grouped = has_groups(group_ids)
-    gm = group_matrix(group_ids)
-    fig, axes = plt.subplots(len(weighted), 2, figsize=(11, 3.8 * len(weighted)), squeeze=False)
-    for row, (name, arm) in enumerate(weighted.items()):
-        mats = np.array([weight_matrix(r, tasks) for r in arm.runs])
-        mean = _nanmean(mats, axis=0)
-        ax = axes[row][0]
-        im = ax.imshow(mean, vmin=0, vmax=1, cmap="viridis")
-        for i, j in itertools.product(range(n), range(n)):
-            if np.isfinite(mean[i, j]):
-                ax.text(j, i, f"{mean[i, j]:.2f}", ha="center", va="center", fontsize=7,
-                        color="w" if mean[i, j] < 0.6 else "k")
-        ax.set_xticks(range(n), [str(i) for i in range(n)], fontsize=TICK_PT)
-        ax.set_yticks(range(n), labels, fontsize=TICK_PT)
-        ax.set_xlabel("other task j")
-        ax.set_title(f"{name}: mean weight, receiver i <- j", fontsize=9)
-        fig.colorbar(im, ax=ax, fraction=0.046)
-        ax = axes[row][1]
-        series = [weight_series(r, tasks) for r in arm.runs]
-        steps = series[0][0]
-        stack = np.array([s[1] for s in series if s[0].shape == steps.shape])
-        if grouped:
-            within, across = ~np.isnan(gm) & (gm == 1), ~np.isnan(gm) & (gm == 0)
-            for mask, lab in ((within, "within groups"), (across, "across groups")):
-                ax.plot(steps, _nanmean(stack[:, :, mask], axis=(0, 2)), label=lab)
-        else:
-            for i, j in itertools.product(range(n), range(n)):
-                if i != j and np.isfinite(stack[:, :, i, j]).any():
-                    ax.plot(steps, _nanmean(stack[:, :, i, j], axis=0), label=f"{i} <- {j}",
-                            lw=1)
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_xlabel("total environment steps")
-        ax.set_ylabel("mean share weight")
-        ax.set_title(f"{name}: weight over training (mean over seeds)", fontsize=9)
-        ax.grid(alpha=0.3)
-        ax.tick_params(labelsize=TICK_PT)
-        ax.legend(fontsize=TICK_PT, ncol=2)
-        corr = np.array([rank_correlation(m, gm) for m in mats]) if grouped else np.array([])
-        out[name] = {"matrix": mean, "per_seed": mats,
-                     "rank_correlation": corr if corr.size else None}
-    fig.suptitle(doc.cap("sharing weights"), fontsize=10)
-    fig.tight_layout()
-    path = root / FIG_DIR / f"{prefix}weights.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    doc.figure(path, root, "sharing weight per (receiver, other task): mean over training and "
-               "seeds (left), and over training (right)")
-    return out
-
-
 # --------------------------------------------------------------------------- the report
-@dataclass(frozen=True)
-class RunCost:
-    """What a run cost (seconds of its process; NaN where it was not measured).
-
-    Attributes
-    ----------
-    updates_per_s : float
-        Agent-updates (self updates plus share updates) per second of training time, over the
-        evaluation windows *after* the first window that holds updates: the first update of a
-        process compiles the jitted steps, and a worker that ran an equal run before does not
-        compile again, so only the later windows measure the rule. NaN with fewer than two
-        windows holding updates.
-    warmup_s : float
-        Training time up to the end of the first window with updates (the random-action steps
-        before learning starts and the compilation): depends on the runs the worker ran before.
-    run_s : float
-        The whole run as ``done.json`` has it: the process's start-up (imports, JAX), training,
-        evaluations and the figure; also depends on what the worker ran before.
-    """
-
-    updates_per_s: float
-    warmup_s: float
-    run_s: float
-
-
-def _self_updates(lo: int, hi: int, learning_starts: int, every: int) -> int:
-    """Self-update rounds in agent steps ``lo+1 .. hi``: the steps ``s >= learning_starts`` with
-    ``s % every == 0`` (:func:`otshare.train.round.play_round`).
-
-    >>> _self_updates(0, 40, 20, 1), _self_updates(40, 80, 20, 4), _self_updates(0, 10, 20, 1)
-    (21, 10, 0)
-    """
-    first = max(lo + 1, learning_starts)
-    if hi < first:
-        return 0
-    return hi // every - (first - 1) // every
-
-
-def run_cost(run: Run) -> RunCost:
-    """The cost of ``run`` (:class:`RunCost`) from its ``metrics.csv`` (each window's end
-    ``agent_step`` and cumulative training ``wall_time_s``), ``sharing.csv`` (each window's share
-    ``updates`` per pair), its config (``learning_starts`` and ``update_frequency`` of the
-    learner's hyper-parameters, ``config[config["algo"]]``) and ``done.json``."""
-    cfg = run.config
-    n = max(len(run.tasks), 1)
-    hp = cfg.get(cfg.get("algo", "sac"), {}) or {}
-    starts, every = int(hp.get("learning_starts", 0)), max(int(hp.get("update_frequency", 1)), 1)
-    wall: dict[int, float] = {}
-    for row in run.metrics:
-        step, t = _f(row.get("agent_step")), _f(row.get("wall_time_s"))
-        if not (math.isnan(step) or math.isnan(t)):
-            wall[int(step)] = t
-    share: dict[int, float] = {}
-    if cfg.get("sharing", "none") != "none":
-        for row in run.sharing:
-            step, k = _f(row.get("agent_step")), _f(row.get("updates"))
-            if not (math.isnan(step) or math.isnan(k)):
-                share[int(step)] = share.get(int(step), 0.0) + k
-    steps = sorted(wall)
-    updates = [n * _self_updates(lo, hi, starts, every) + share.get(hi, 0.0)
-               for lo, hi in zip([0] + steps[:-1], steps)]
-    first = next((k for k, u in enumerate(updates) if u > 0), None)
-    rate = warmup = math.nan
-    if first is not None:
-        warmup = wall[steps[first]]
-        time_after = wall[steps[-1]] - warmup
-        if first < len(steps) - 1 and time_after > 0:
-            rate = sum(updates[first + 1:]) / time_after
-    return RunCost(rate, warmup, _wall(run))
-
-
-def _wall(run: Run) -> float:
-    path = run.path / "done.json"
-    try:
-        return float(json.loads(path.read_text()).get("wall_time_s", math.nan))
-    except (OSError, ValueError, TypeError):
-        return math.nan
-
-
 def _few_seeds_note(doc: _Doc, arms: dict[str, ArmResults]) -> None:
     few = [a for a in arms.values() if not a.enough_seeds]
     if few:
@@ -438,8 +221,8 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
         ups = [c.updates_per_s for c in costs]
         warm = [c.warmup_s for c in costs]
         walls = [c.run_s for c in costs]
-        rows.append((a.name, a.n_seeds, _cell(auc), _cell(fin), _fmt(_nanmean(ups), 0),
-                     _fmt(_nanmean(warm), 1), _fmt(_nanmean(walls), 0)))
+        rows.append((a.name, a.n_seeds, _cell(auc), _cell(fin), _fmt(nanmean(ups), 0),
+                     _fmt(nanmean(warm), 1), _fmt(nanmean(walls), 0)))
         data["arms"][a.name] = {"seeds": [r.seed for r in a.runs], "auc": auc.__dict__,
                                 "final": fin.__dict__, "auc_per_run": a.auc,
                                 "final_per_run": a.final, "agent_updates_per_s": ups,
@@ -475,7 +258,7 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
         doc.table(("pair", "AUC difference [95% CI]", "verdict"), pairs,
                   f"pairwise on the AUC: {COMPARE_VERDICT_TEXT} (margin {MARGIN}); not computed "
                   f"with fewer than {MIN_SEEDS} seeds of either rule")
-    weights = _plot_weights(doc, root, arms, tasks, group_ids, figure_prefix)
+    weights = plot_weights(doc, root, arms, tasks, group_ids, figure_prefix)
     if weights:
         wrows = []
         for name, w in weights.items():
@@ -486,7 +269,7 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
                 corr_txt = "-"
             else:
                 corr_txt = _cell(_ci(corr[np.isfinite(corr)], arms[name].enough_seeds))
-            wrows.append((name, _fmt(_nanmean(off)), _fmt(np.nanmin(off)), _fmt(np.nanmax(off)),
+            wrows.append((name, _fmt(nanmean(off)), _fmt(np.nanmin(off)), _fmt(np.nanmax(off)),
                           corr_txt))
         doc.table(("rule", "mean weight", "min pair", "max pair",
                    "rank correlation with the groups [95% CI]"), wrows,

@@ -1,0 +1,91 @@
+"""What a comparison's runs cost: agent-updates per second that measure the rule (compilation
+and start-up apart), from the record files of each run."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from otshare.experiments.report.common import Run, _f
+from otshare.train.run_dir import read_done
+
+__all__ = ["RunCost", "run_cost"]
+
+
+@dataclass(frozen=True)
+class RunCost:
+    """What a run cost (seconds of its process; NaN where it was not measured).
+
+    Attributes
+    ----------
+    updates_per_s : float
+        Agent-updates (self updates plus share updates) per second of training time, over the
+        evaluation windows *after* the first window that holds updates: the first update of a
+        process compiles the jitted steps, and a worker that ran an equal run before does not
+        compile again, so only the later windows measure the rule. NaN with fewer than two
+        windows holding updates.
+    warmup_s : float
+        Training time up to the end of the first window with updates (the random-action steps
+        before learning starts and the compilation): depends on the runs the worker ran before.
+    run_s : float
+        The whole run as ``done.json`` has it: the process's start-up (imports, JAX), training,
+        evaluations and the figure; also depends on what the worker ran before.
+    """
+
+    updates_per_s: float
+    warmup_s: float
+    run_s: float
+
+
+def _self_updates(lo: int, hi: int, learning_starts: int, every: int) -> int:
+    """Self-update rounds in agent steps ``lo+1 .. hi``: the steps ``s >= learning_starts`` with
+    ``s % every == 0`` (:func:`otshare.train.round.play_round`).
+
+    >>> _self_updates(0, 40, 20, 1), _self_updates(40, 80, 20, 4), _self_updates(0, 10, 20, 1)
+    (21, 10, 0)
+    """
+    first = max(lo + 1, learning_starts)
+    if hi < first:
+        return 0
+    return hi // every - (first - 1) // every
+
+
+def run_cost(run: Run) -> RunCost:
+    """The cost of ``run`` (:class:`RunCost`) from its ``metrics.csv`` (each window's end
+    ``agent_step`` and cumulative training ``wall_time_s``), ``sharing.csv`` (each window's share
+    ``updates`` per pair), its config (``learning_starts`` and ``update_frequency`` of the
+    learner's hyper-parameters, ``config[config["algo"]]``) and ``done.json``."""
+    cfg = run.config
+    n = max(len(run.tasks), 1)
+    hp = cfg.get(cfg.get("algo", "sac"), {}) or {}
+    starts, every = int(hp.get("learning_starts", 0)), max(int(hp.get("update_frequency", 1)), 1)
+    wall: dict[int, float] = {}
+    for row in run.metrics:
+        step, t = _f(row.get("agent_step")), _f(row.get("wall_time_s"))
+        if not (math.isnan(step) or math.isnan(t)):
+            wall[int(step)] = t
+    share: dict[int, float] = {}
+    if cfg.get("sharing", "none") != "none":
+        for row in run.sharing:
+            step, k = _f(row.get("agent_step")), _f(row.get("updates"))
+            if not (math.isnan(step) or math.isnan(k)):
+                share[int(step)] = share.get(int(step), 0.0) + k
+    steps = sorted(wall)
+    updates = [n * _self_updates(lo, hi, starts, every) + share.get(hi, 0.0)
+               for lo, hi in zip([0] + steps[:-1], steps)]
+    first = next((k for k, u in enumerate(updates) if u > 0), None)
+    rate = warmup = math.nan
+    if first is not None:
+        warmup = wall[steps[first]]
+        time_after = wall[steps[-1]] - warmup
+        if first < len(steps) - 1 and time_after > 0:
+            rate = sum(updates[first + 1:]) / time_after
+    return RunCost(rate, warmup, _wall(run))
+
+
+def _wall(run: Run) -> float:
+    """The run's whole time as ``done.json`` records it (NaN if it does not)."""
+    try:
+        return float(read_done(run.path).get("wall_time_s", math.nan))
+    except (TypeError, ValueError):
+        return math.nan
