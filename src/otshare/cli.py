@@ -86,7 +86,7 @@ class Train:
     preset: Optional[str] = None
     """Named preset giving the defaults: corner-ppo, left-right, multicolor-2, multicolor-4, multicolor-6, tiny."""
     learner: Optional[str] = None
-    """Named SAC setting giving the --sac.* defaults: thesis (Table 4.5) or minigrid-nstep (stock MiniGrid tasks; docs/agents.md)."""
+    """Named learner setting giving the learner and its defaults: thesis (SAC, Table 4.5), minigrid-nstep (SAC for stock MiniGrid tasks) or dqn (docs/agents.md)."""
     config_file: Optional[Path] = None
     """A config.json (e.g. an earlier run's) giving the defaults; flags override it."""
     resume: Optional[Path] = None
@@ -297,7 +297,7 @@ class Compare:
     seeds: int = 3
     """Seeds per rule (0 .. N-1)."""
     learner: Optional[str] = None
-    """Named SAC setting for the --sac.* defaults: thesis or minigrid-nstep (a suite brings its own)."""
+    """Named learner setting (the learner and its defaults): thesis, minigrid-nstep or dqn (a suite brings its own)."""
     out: Optional[Path] = None
     """Comparison directory (default runs/compare-<suite>-<date>-<time>)."""
     quick: bool = False
@@ -433,7 +433,7 @@ def _train_default(argv: list[str]) -> TrainConfig:
         default = TrainConfig()
     learner = _prescan(argv, "--learner")
     if learner:
-        default = dc.replace(default, sac=registry.learner(learner))
+        default = registry.learner(learner).apply(default)
     algo = _prescan(argv, "--algo")
     if algo in LEARNERS and not LEARNERS[algo].shares and _prescan(argv, "--sharing") is None:
         default = dc.replace(default, algo=algo, sharing="none")  # it trains each task alone

@@ -1,4 +1,5 @@
-"""Named learner settings: complete SAC configurations a run (or a suite) can start from.
+"""Named learner settings: a learner and complete hyper-parameters of it, which a run (``--learner
+NAME``) or a suite starts from.
 
 ==================  ==========================================================================
 name                what
@@ -7,6 +8,8 @@ name                what
                     thesis experiment uses it
 ``minigrid-nstep``  for MiniGrid's stock tasks (lava, doors, memory): 5-step returns, a 100k
                     buffer and 5000 uniformly random steps before learning; the rest as Table 4.5
+``dqn``             double/dueling 3-step DQN at :class:`~otshare.agents.config.DQNConfig`'s
+                    defaults (SB3's DQN where it has one; not tuned here yet, docs/agents.md)
 ==================  ==========================================================================
 
 Why ``minigrid-nstep`` (docs/agents.md has the measurements): with one-step targets, discrete SAC
@@ -21,19 +24,57 @@ reaches MemoryS11's memoryless ceiling faster than Table 4.5.
 
 from __future__ import annotations
 
-from otshare.agents.sac import SACConfig
+import dataclasses
+from typing import Any
 
-__all__ = ["SAC_SETTINGS", "sac_setting"]
+from otshare.agents.config import DQNConfig, SACConfig
+
+__all__ = ["LEARNER_SETTINGS", "LearnerSetting", "SAC_SETTINGS", "learner_setting", "sac_setting"]
+
+
+@dataclasses.dataclass(frozen=True)
+class LearnerSetting:
+    """A learner (``TrainConfig.algo``) and its hyper-parameters (the ``TrainConfig`` field of
+    that name)."""
+
+    algo: str
+    hp: Any
+
+    def apply(self, config):
+        """``config`` with this learner and these hyper-parameters; a learner that trains each
+        task alone gets ``sharing="none"``."""
+        from otshare.agents.registry import get_learner
+
+        changes = {"algo": self.algo, self.algo: self.hp}
+        if not get_learner(self.algo).shares:
+            changes["sharing"] = "none"
+        return dataclasses.replace(config, **changes)
+
+
+LEARNER_SETTINGS: dict[str, LearnerSetting] = {
+    "thesis": LearnerSetting("sac", SACConfig()),
+    "minigrid-nstep": LearnerSetting(
+        "sac", SACConfig(n_step=5, buffer_size=100_000, learning_starts=5_000)),
+    "dqn": LearnerSetting("dqn", DQNConfig()),
+}
+"""Every named learner setting (``--learner``)."""
 
 SAC_SETTINGS: dict[str, SACConfig] = {
-    "thesis": SACConfig(),
-    "minigrid-nstep": SACConfig(n_step=5, buffer_size=100_000, learning_starts=5_000),
-}
+    name: s.hp for name, s in LEARNER_SETTINGS.items() if s.algo == "sac"}
+"""The SAC ones, by name (their hyper-parameters)."""
+
+
+def learner_setting(name: str) -> LearnerSetting:
+    """The learner setting called ``name``; ``ValueError`` naming the known ones."""
+    if name not in LEARNER_SETTINGS:
+        raise ValueError(f"unknown learner setting {name!r}; choose one of "
+                         f"{', '.join(LEARNER_SETTINGS)}")
+    return LEARNER_SETTINGS[name]
 
 
 def sac_setting(name: str) -> SACConfig:
     """The SAC configuration called ``name`` (a key of :data:`SAC_SETTINGS`)."""
-    if name not in SAC_SETTINGS:
-        raise ValueError(f"unknown learner setting {name!r}; choose one of "
-                         f"{', '.join(SAC_SETTINGS)}")
-    return SAC_SETTINGS[name]
+    setting = learner_setting(name)
+    if setting.algo != "sac":
+        raise ValueError(f"learner setting {name!r} is a {setting.algo} setting, not a SAC one")
+    return setting.hp

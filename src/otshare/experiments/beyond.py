@@ -58,13 +58,13 @@ EVAL_EPISODES, QUICK_EVAL_EPISODES = 10, 5
 def suite_config(name: str, quick: bool = False):
     """The base :class:`~otshare.config.TrainConfig` of a suite in this experiment (full: the
     suite's own defaults, :meth:`~otshare.experiments.suites.Suite.train_config`)."""
-    from otshare.agents.settings import sac_setting
+    from otshare.agents.settings import learner_setting
     from otshare.experiments.suites import get_suite
 
     entry = get_suite(name)
     per_task = entry.steps_per_task
     if quick:
-        warmup = sac_setting(entry.learner).learning_starts
+        warmup = learner_setting(entry.learner).hp.learning_starts
         per_task = per_task // 10 + (warmup if warmup > 1000 else 0)
     return entry.train_config(per_task, QUICK_EVAL_POINTS if quick else EVAL_POINTS,
                               QUICK_EVAL_EPISODES if quick else EVAL_EPISODES)

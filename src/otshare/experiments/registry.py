@@ -2,7 +2,7 @@
 
 * ``preset``: a complete :class:`~otshare.config.TrainConfig` (:mod:`otshare.experiments.presets`);
 * ``suite``: a :class:`~otshare.experiments.suites.Suite` (:mod:`otshare.experiments.suites`);
-* ``learner setting``: a :class:`~otshare.agents.sac.SACConfig` (:mod:`otshare.agents.settings`);
+* ``learner setting``: a :class:`~otshare.agents.settings.LearnerSetting` (:mod:`otshare.agents.settings`);
 * ``experiment``: a thesis or beyond experiment of ``otshare reproduce``, by name (its runs:
   :func:`otshare.experiments.reproduce.experiment_specs`);
 * ``sizes``: ``full`` or ``quick``, how big the experiments are
@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 from otshare.experiments.named import pick
 
 if TYPE_CHECKING:
-    from otshare.agents.sac import SACConfig
+    from otshare.agents.settings import LearnerSetting
     from otshare.config import TrainConfig
     from otshare.experiments.suites import Suite
 
@@ -54,9 +54,9 @@ def _suites() -> Mapping[str, Any]:
 
 
 def _learners() -> Mapping[str, Any]:
-    from otshare.agents.settings import SAC_SETTINGS
+    from otshare.agents.settings import LEARNER_SETTINGS
 
-    return SAC_SETTINGS
+    return LEARNER_SETTINGS
 
 
 def _experiments() -> Mapping[str, Any]:
@@ -115,8 +115,8 @@ def suite(name: str) -> Suite:
     return lookup("suite", name)
 
 
-def learner(name: str) -> SACConfig:
-    """The SAC learner setting called ``name``."""
+def learner(name: str) -> LearnerSetting:
+    """The learner setting called ``name`` (a learner and its hyper-parameters)."""
     return lookup("learner setting", name)
 
 

@@ -44,7 +44,7 @@ class Suite:
     groups : tuple of str
         Declared groups as ``--groups`` takes them (empty: every task its own group).
     learner : str
-        The SAC setting (:data:`otshare.agents.settings.SAC_SETTINGS`) that learns these tasks.
+        The learner setting (:data:`otshare.agents.settings.LEARNER_SETTINGS`) for these tasks.
     steps_per_task : int
         Default environment steps of each task (``total_steps = steps_per_task * len(tasks)``).
     """
@@ -67,14 +67,15 @@ class Suite:
         and learner setting, ``steps_per_task`` per task (default: the suite's), evaluated
         ``eval_points`` times per run on ``eval_episodes`` episodes. With the defaults these are
         the defaults of ``otshare compare --suite NAME``."""
-        from otshare.agents.settings import sac_setting
+        from otshare.agents.settings import learner_setting
         from otshare.config import TrainConfig
 
         per_task = self.steps_per_task if steps_per_task is None else steps_per_task
-        return TrainConfig(tasks=self.tasks, groups=self.groups,
-                           total_steps=per_task * len(self.tasks),
-                           eval_every=max(1, per_task // eval_points), eval_episodes=eval_episodes,
-                           sac=sac_setting(self.learner))
+        setting = learner_setting(self.learner)
+        return setting.apply(TrainConfig(
+            tasks=self.tasks, groups=self.groups, total_steps=per_task * len(self.tasks),
+            eval_every=max(1, per_task // eval_points), eval_episodes=eval_episodes,
+            **{setting.algo: setting.hp}))
 
 
 _MT3 = ("MiniGrid-LavaGapS7-v0", "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-MemoryS11-v0")

@@ -1,0 +1,30 @@
+"""Named learner settings name a learner and its hyper-parameters; applying one sets both."""
+
+import pytest
+
+from otshare.agents.config import DQNConfig, SACConfig
+from otshare.agents.settings import LEARNER_SETTINGS, SAC_SETTINGS, LearnerSetting, sac_setting
+from otshare.config import TrainConfig
+
+
+def test_applying_a_setting_sets_the_learner_and_its_hyper_parameters():
+    base = TrainConfig(sharing="full")
+    dqn = LEARNER_SETTINGS["dqn"].apply(base)
+    assert dqn.algo == "dqn" and dqn.dqn == DQNConfig() and dqn.sharing == "full"
+    assert dqn.sac == base.sac  # the other learners' fields untouched
+    nstep = LEARNER_SETTINGS["minigrid-nstep"].apply(base)
+    assert nstep.algo == "sac" and nstep.sac.n_step == 5 and nstep.sac.learning_starts == 5000
+
+
+def test_a_setting_of_a_learner_that_trains_alone_shares_nothing():
+    from otshare.agents.config import PPOConfig
+
+    ppo = LearnerSetting("ppo", PPOConfig(num_steps=64)).apply(TrainConfig(sharing="ot"))
+    assert ppo.algo == "ppo" and ppo.sharing == "none" and ppo.ppo.num_steps == 64
+
+
+def test_the_sac_view_keeps_the_sac_settings_only():
+    assert set(SAC_SETTINGS) == {"thesis", "minigrid-nstep"}
+    assert sac_setting("thesis") == SACConfig()
+    with pytest.raises(ValueError, match="'dqn' is a dqn setting, not a SAC one"):
+        sac_setting("dqn")
