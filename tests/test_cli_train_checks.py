@@ -24,7 +24,7 @@ def _error(capsys, argv) -> str:
     (["train", "--ot.max-weight", "-1"], "max_weight must be > 0, got -1.0"),
     (["compare", *ROOMS, "--ppo.num-steps", "0"], "PPOConfig.num_steps must be > 0"),
     (["train", *ROOMS, "--learner", "minigrid-nstep", "--total-steps", "4000"],
-     "no update would happen: sac's learning_starts (5000 random steps first)"),
+     "no update would happen: sac's learning_starts (5000 random steps first, then"),
     (["train", "--groups", "0+"], "has an empty entry"),
     (["train", "--algo", "ppo", "--sharing", "full"], "ppo trains each task alone"),
     (["train", "--preset", "tiny", "--config-file", "x.json"],

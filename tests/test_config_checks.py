@@ -12,12 +12,21 @@ ROOMS = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
 
 def test_no_update_would_happen_is_an_error_naming_both_numbers():
     with pytest.raises(ValueError, match=r"no update would happen: sac's learning_starts \(5000 "
-                                         r"random steps first\) is not below the steps of each "
-                                         r"task \(2000 = total_steps 4000 // 2 tasks\)"):
+                                         r"random steps first, then an update every 1\) is past "
+                                         r"the steps of each task \(2000 = total_steps 4000 // 2 "
+                                         r"tasks\)"):
         TrainConfig(tasks=ROOMS, total_steps=4000, sac=SACConfig(learning_starts=5000,
                                                                  buffer_size=100_000))
-    # one step of learning is enough to be a run
-    TrainConfig(tasks=ROOMS, total_steps=4000, sac=SACConfig(learning_starts=1999))
+    # the round updates at agent steps >= learning_starts: one update (at step 2000) is a run
+    TrainConfig(tasks=ROOMS, total_steps=4000, sac=SACConfig(learning_starts=2000))
+    with pytest.raises(ValueError, match="no update would happen"):
+        TrainConfig(tasks=ROOMS, total_steps=4000, sac=SACConfig(learning_starts=2001))
+    # and at multiples of update_frequency: steps 1990..2000 hold none of 1500's multiples
+    with pytest.raises(ValueError, match=r"then an update every 1500\)"):
+        TrainConfig(tasks=ROOMS, total_steps=4000,
+                    sac=SACConfig(learning_starts=1990, update_frequency=1500))
+    TrainConfig(tasks=ROOMS, total_steps=4000,
+                sac=SACConfig(learning_starts=1990, update_frequency=1000))  # at step 2000
 
 
 def test_a_learner_that_trains_alone_refuses_a_sharing_rule():

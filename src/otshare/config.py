@@ -190,12 +190,15 @@ class TrainConfig:
             raise ValueError(
                 f"{self.algo} trains each task alone and shares nothing: give --sharing none "
                 f"(or a learner that shares: {', '.join(k for k, v in LEARNERS.items() if v.shares)})")
-        if learner.shares and hp.learning_starts >= self.agent_steps:
+        # a round updates at agent steps s >= learning_starts with s % update_frequency == 0
+        every = hp.update_frequency if learner.shares else 1
+        last_update = every * (self.agent_steps // every)
+        if learner.shares and last_update < max(hp.learning_starts, 1):
             raise ValueError(
                 f"no update would happen: {self.algo}'s learning_starts ({hp.learning_starts} "
-                f"random steps first) is not below the steps of each task ({self.agent_steps} = "
-                f"total_steps {self.total_steps} // {len(self.tasks)} tasks); raise --total-steps "
-                f"or lower --{self.algo}.learning-starts")
+                f"random steps first, then an update every {every}) is past the steps of each "
+                f"task ({self.agent_steps} = total_steps {self.total_steps} // {len(self.tasks)} "
+                f"tasks); raise --total-steps or lower --{self.algo}.learning-starts")
         if self.sharing == "oracle" and not self.groups:
             raise ValueError(
                 "the oracle rule needs declared groups: give --groups (e.g. --groups 0+1 2+3) "

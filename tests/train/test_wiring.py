@@ -16,6 +16,7 @@ from _scripted_env import TERM_LEN, TRUNC_LEN, relabelled, reward, tasks
 
 from otshare.agents import sac
 from otshare.agents.networks import spec_from_spaces
+from otshare import checks
 from otshare.config import TrainConfig
 from otshare.sharing import rules as sharing_rules
 from otshare.sharing.rules import ShareDecision
@@ -101,9 +102,10 @@ def _differs(a, b, rtol=1e-5, atol=1e-6) -> bool:
 
 # --------------------------------------------------------------------------- what is stored
 def test_stored_transitions_match_the_scripted_environment(tmp_path):
-    # no updates (learning never starts): the buffer holds exactly what the envs produced
+    # no updates (learning never starts): the buffer holds exactly what the envs produced; a
+    # config the checks refuse to users (no update would happen), built unchecked on purpose
     n, steps = 2, 40
-    config = TrainConfig(tasks=tasks(n), sharing="none", seed=0, total_steps=n * steps,
+    config = checks.unchecked(TrainConfig, tasks=tasks(n), sharing="none", seed=0, total_steps=n * steps,
                          eval_every=steps, eval_episodes=1,
                          sac=sac.SACConfig(buffer_size=64, batch_size=4, learning_starts=10**6))
     (state,) = _run(config, tmp_path / "run")
@@ -131,7 +133,9 @@ def test_stored_transitions_match_the_scripted_environment(tmp_path):
 
 def test_n_step_rows_sum_rewards_until_the_episode_ends(tmp_path):
     n, steps, n_step, gamma = 2, 40, 3, 0.9
-    config = TrainConfig(tasks=tasks(n), sharing="none", seed=1, total_steps=n * steps,
+    # storage only: no update on purpose (a config the checks refuse to users)
+    config = checks.unchecked(TrainConfig, tasks=tasks(n), sharing="none", seed=1,
+                              total_steps=n * steps,
                          eval_every=steps, eval_episodes=1,
                          sac=sac.SACConfig(buffer_size=64, batch_size=4, learning_starts=10**6,
                                            n_step=n_step, gamma=gamma))

@@ -1,0 +1,222 @@
+"""Our learners beside Stable-Baselines3 (PPO and DQN) on the same tasks, budget and evaluation.
+
+Run from the repository root (SB3 is an optional extra: ``pip install -e '.[peer]'``)::
+
+    .venv/bin/python benchmarks/peer.py                 # MT3, 5 seeds, 200k steps per task
+    .venv/bin/python benchmarks/peer.py --quick         # 1 seed, 20k steps: a smoke run
+    .venv/bin/python benchmarks/peer.py --tasks MiniGrid-DoorKey-5x5-v0 --learners ours:dqn \
+        sb3-ppo sb3-dqn --out benchmarks/results/peer_heldout.json   # tasks not tuned on
+
+It prints one table and writes ``benchmarks/results/peer.json``.
+
+Every (learner, task, seed) trains that task alone for ``--steps`` environment steps and is
+evaluated every ``--eval-every`` steps on ``--episodes`` episodes of fresh environments reset with
+otshare's evaluation seeds (:func:`otshare.seeds.eval_seed`, task index 0), with the **greedy**
+action for every learner (``--sampled``: sampled actions, SB3's ``deterministic=False``). Both
+sides see the same observation: the 7x7x3 MiniGrid image that :func:`otshare.envs.make_env`
+gives, divided by each channel's largest index (otshare's own preprocessing) and flattened for
+SB3, whose MLP is 64x64 as ours.
+
+Learners: ``ours:SETTING`` (an otshare learner setting, e.g. ``ours:dqn``, ``ours:thesis``,
+trained by ``otshare.train.train`` with ``--sharing none``); ``sb3-ppo`` (8 environments,
+256-step rollouts, SB3's other defaults); ``sb3-dqn`` (replay 100k, train every 4 steps, epsilon
+over 30% of the run, SB3's other defaults), the settings of issue 17's measurement.
+
+Reported per (learner, task): the final return (mean of the last 20% of evaluations) and the
+AUC (mean over every evaluation), each the mean over seeds with a 95% bootstrap CI
+(``otshare.experiments.aggregate.bootstrap_ci``), and the wall time per run. The JSON records the
+targets of issue 17: per task, the best of ours against the better SB3 learner (the CI of the
+final-return difference above -0.02), and the moonshot thresholds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sac_update import result_header, write_result  # noqa: E402
+
+TASKS = ("MiniGrid-LavaGapS7-v0", "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-MemoryS11-v0")
+LEARNERS = ("ours:dqn", "sb3-ppo", "sb3-dqn")
+MOONSHOT = {"MiniGrid-LavaGapS7-v0": 0.8, "MiniGrid-RedBlueDoors-6x6-v0": 0.5}
+FINAL_FRAC = 0.2
+
+
+def _flat_env(task: str):
+    """The task as SB3 sees it: otshare's image observation, scaled and flattened (float32)."""
+    import gymnasium as gym
+
+    from otshare.agents.networks import MINIGRID_CHANNEL_MAX
+    from otshare.envs import make_env
+
+    env = make_env(task)
+    scale = np.asarray(MINIGRID_CHANNEL_MAX, np.float32)
+    size = int(np.prod(env.observation_space.shape))
+    space = gym.spaces.Box(0.0, 1.0, (size,), np.float32)
+    return gym.wrappers.TransformObservation(
+        env, lambda o: (np.asarray(o, np.float32) / scale).reshape(-1), space)
+
+
+def evaluate(act, task: str, seed: int, episodes: int) -> float:
+    """Mean return of ``act(obs) -> action`` over otshare's evaluation episodes of ``task``."""
+    from otshare.seeds import eval_seed
+
+    env, total = _flat_env(task), 0.0
+    for e in range(episodes):
+        obs, _ = env.reset(seed=eval_seed(seed, 0, e))
+        done = False
+        while not done:
+            obs, r, term, trunc, _ = env.step(int(act(obs)))
+            total += float(r)
+            done = term or trunc
+    env.close()
+    return total / episodes
+
+
+def run_ours(setting: str, task: str, seed: int, steps: int, every: int, episodes: int,
+             greedy: bool) -> list[float]:
+    from otshare.agents.settings import learner_setting
+    from otshare.config import TrainConfig
+    from otshare.train import train
+    from otshare.train.run_dir import read_rows
+
+    config = learner_setting(setting).apply(TrainConfig(
+        tasks=(task,), sharing="none", seed=seed, total_steps=steps, eval_every=every,
+        eval_episodes=episodes, eval_greedy=greedy))
+    with tempfile.TemporaryDirectory() as tmp:
+        train(config, Path(tmp) / "run", progress=False)
+        return [float(r["eval_return"]) for r in read_rows(Path(tmp) / "run" / "metrics.csv")]
+
+
+def run_sb3(algo: str, task: str, seed: int, steps: int, every: int, episodes: int,
+            greedy: bool) -> list[float]:
+    from stable_baselines3 import DQN, PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    curve: list[float] = []
+
+    class Evaluate(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.next = every
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next:
+                self.next += every
+                curve.append(evaluate(
+                    lambda o: self.model.predict(o, deterministic=greedy)[0], task, seed,
+                    episodes))
+            return True
+
+    kwargs = {"policy_kwargs": {"net_arch": [64, 64]}, "seed": seed, "verbose": 0,
+              "device": "cpu"}
+    if algo == "ppo":
+        env = make_vec_env(lambda: _flat_env(task), n_envs=8, seed=seed)
+        model = PPO("MlpPolicy", env, n_steps=256, **kwargs)
+    else:
+        env = _flat_env(task)
+        model = DQN("MlpPolicy", env, buffer_size=100_000, train_freq=4,
+                    exploration_fraction=0.3, **kwargs)
+    model.learn(total_timesteps=steps, callback=Evaluate())
+    return curve
+
+
+def _ci(per_seed: np.ndarray) -> dict:
+    """Mean over seeds with its 95% bootstrap CI; no CI from fewer seeds than a comparison's
+    verdict needs (``MIN_SEEDS``, docs/compare.md)."""
+    from otshare.experiments import aggregate as agg
+    from otshare.experiments.report.verdicts import MIN_SEEDS
+
+    if len(per_seed) < MIN_SEEDS:
+        return {"estimate": float(per_seed.mean()), "low": None, "high": None}
+    return dict(agg.bootstrap_ci(per_seed[:, None], agg.mean, 2000).__dict__)
+
+
+def summary(curves: list[list[float]]) -> dict:
+    """Final return (last 20% of evaluations) and AUC (every evaluation) over seeds."""
+    n = min(len(c) for c in curves)
+    arr = np.array([c[:n] for c in curves], np.float64)
+    last = max(1, int(round(FINAL_FRAC * n)))
+    final, auc = arr[:, -last:].mean(1), arr.mean(1)
+    return {"final": _ci(final), "auc": _ci(auc), "final_per_seed": final.tolist(),
+            "auc_per_seed": auc.tolist(), "evaluations": n}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS))
+    parser.add_argument("--learners", nargs="+", default=list(LEARNERS))
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=200_000)
+    parser.add_argument("--eval-every", type=int, default=None, help="default: steps / 20")
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--sampled", action="store_true", help="sampled, not greedy, actions")
+    parser.add_argument("--quick", action="store_true", help="1 seed, 20k steps")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/peer.json"))
+    args = parser.parse_args()
+    if args.quick:
+        args.seeds, args.steps = 1, 20_000
+    every = args.eval_every or max(1, args.steps // 20)
+    greedy = not args.sampled
+    results: dict = {}
+    for task in args.tasks:
+        for learner in args.learners:
+            curves, walls = [], []
+            for seed in range(args.seeds):
+                t0 = time.perf_counter()
+                if learner.startswith("ours:"):
+                    curve = run_ours(learner.split(":", 1)[1], task, seed, args.steps, every,
+                                     args.episodes, greedy)
+                elif learner in ("sb3-ppo", "sb3-dqn"):
+                    curve = run_sb3(learner[4:], task, seed, args.steps, every, args.episodes,
+                                    greedy)
+                else:
+                    raise SystemExit(f"peer.py: unknown learner {learner!r}; give ours:SETTING, "
+                                     "sb3-ppo or sb3-dqn")
+                walls.append(time.perf_counter() - t0)
+                curves.append(curve)
+                print(f"{task} {learner} seed {seed}: final {curve[-1]:.3f} "
+                      f"({walls[-1]:.0f} s)", flush=True)
+            results.setdefault(task, {})[learner] = {**summary(curves), "wall_s": walls}
+    targets = []
+    for task, by in results.items():
+        ours = [k for k in by if k.startswith("ours:")]
+        peers = [k for k in by if k.startswith("sb3-")]
+        if ours and peers:
+            best = max(ours, key=lambda k: by[k]["final"]["estimate"])
+            peer = max(peers, key=lambda k: by[k]["final"]["estimate"])
+            diff = np.subtract(by[best]["final_per_seed"], by[peer]["final_per_seed"])
+            low = _ci(diff)["low"]  # the bootstrap CI of the mean difference over seeds
+            targets.append({"name": f"{task}: {best} final - {peer} final (CI low)",
+                            "value": low, "target": -0.02,
+                            "met": None if low is None else low > -0.02})
+        if task in MOONSHOT and ours:
+            value = max(by[k]["final"]["estimate"] for k in ours)
+            targets.append({"name": f"{task}: moonshot final return", "value": value,
+                            "target": MOONSHOT[task], "met": value >= MOONSHOT[task]})
+    print(f"\n{'task':32s} {'learner':12s} {'final [95% CI]':26s} {'AUC [95% CI]':26s} s/run")
+    for task, by in results.items():
+        for learner, r in by.items():
+            def fmt(c):
+                if c["low"] is None:
+                    return f"{c['estimate']:.3f} [CI not computed]"
+                return f"{c['estimate']:.3f} [{c['low']:.3f}, {c['high']:.3f}]"
+            print(f"{task:32s} {learner:12s} {fmt(r['final']):26s} {fmt(r['auc']):26s} "
+                  f"{np.mean(r['wall_s']):.0f}")
+    for t in targets:
+        print(f"target: {t['name']}: {t['value']} (target {t['target']}, met: {t['met']})")
+    write_result(args.out, {**result_header("peer", "python benchmarks/peer.py", args.quick),
+                            "steps": args.steps, "seeds": args.seeds, "eval_every": every,
+                            "episodes": args.episodes, "greedy": greedy, "results": results,
+                            "targets": targets})
+
+
+if __name__ == "__main__":
+    main()
