@@ -18,7 +18,7 @@ import numpy as np
 from otshare.seeds import eval_key_seed, eval_seed
 from otshare.train.tasks import episode_success, make_task_env
 
-__all__ = ["evaluate", "evaluate_task"]
+__all__ = ["evaluate", "evaluate_task", "play_episode"]
 
 
 def evaluate(learners, config, episodes: int | None = None, key: jax.Array | None = None
@@ -59,26 +59,37 @@ def evaluate(learners, config, episodes: int | None = None, key: jax.Array | Non
     return returns.mean(1), success.mean(1)
 
 
+def play_episode(env, policy: Callable, seed: int, frames: list | None = None
+                 ) -> tuple[float, float]:
+    """One episode of ``policy(obs) -> action`` on ``env`` reset with ``seed``: its return and
+    success (:func:`otshare.train.tasks.episode_success`); with ``frames``, ``env.render()`` of
+    every state is appended to it (the env must render ``rgb_array``)."""
+    obs, _ = env.reset(seed=seed)
+    total, done = 0.0, False
+    if frames is not None:
+        frames.append(env.render())
+    while not done:
+        obs, r, term, trunc, info = env.step(int(policy(obs)))
+        total += float(r)
+        done = term or trunc
+        if frames is not None:
+            frames.append(env.render())
+    return total, episode_success(env, term, float(r), info)
+
+
 def evaluate_task(act: Callable, state, config, task: int,
                   episodes: int | None = None) -> tuple[float, float]:
     """Mean return and success rate of one task's learner ``state`` (a rollout learner, trained
     alone), ``act(state, obs, key, greedy) -> action``, over ``episodes`` episodes."""
     env = make_task_env(config.task_specs[task])
     episodes = config.eval_episodes if episodes is None else episodes
-    key = jax.random.PRNGKey(eval_key_seed(config.seed))
-    returns: list[float] = []
-    successes: list[float] = []
-    for e in range(episodes):
-        obs, _ = env.reset(seed=eval_seed(config.seed, task, e))
-        total, done = 0.0, False
-        while not done:
-            key, sub = jax.random.split(key)
-            action = act(state, jnp.asarray(obs), sub, config.eval_greedy)
-            obs, r, term, trunc, info = env.step(int(action))
-            total += float(r)
-            done = term or trunc
-        returns.append(total)
-        successes.append(episode_success(env, term, float(r), info))
-    env.close()
-    return float(np.mean(returns)), float(np.mean(successes))
+    key = [jax.random.PRNGKey(eval_key_seed(config.seed))]
 
+    def policy(obs):  # a fresh subkey per action, one stream over every episode
+        key[0], sub = jax.random.split(key[0])
+        return act(state, jnp.asarray(obs), sub, config.eval_greedy)
+
+    scores = [play_episode(env, policy, eval_seed(config.seed, task, e)) for e in range(episodes)]
+    env.close()
+    returns, successes = zip(*scores)
+    return float(np.mean(returns)), float(np.mean(successes))

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from otshare.seeds import eval_seed
+from otshare.train.evaluation import play_episode
 from otshare.train.run_dir import RunPaths, read_run_config
-from otshare.train.tasks import episode_success
 
 __all__ = ["TaskScore", "evaluate_run", "write_gif"]
 
@@ -80,20 +80,11 @@ def evaluate_run(run: Path, task: str | None = None, episodes: int = 10, greedy:
         policy = load_policy(paths.root, i, greedy=greedy, seed=seed)
         kwargs = dict(spec.kwargs)
         env = make_env(spec.env_id, **({"render_mode": "rgb_array"} | kwargs if render else kwargs))
-        returns, successes, frames = [], [], []
-        for e in range(episodes):
-            obs, _ = env.reset(seed=eval_seed(config.seed, i, e))
-            total, done = 0.0, False
-            if render is not None and e == 0:
-                frames.append(env.render())
-            while not done:
-                obs, r, term, trunc, info = env.step(policy(obs))
-                total += float(r)
-                done = term or trunc
-                if render is not None and e == 0:
-                    frames.append(env.render())
-            returns.append(total)
-            successes.append(episode_success(env, term, float(r), info))
+        frames: list = []
+        played = [play_episode(env, policy, eval_seed(config.seed, i, e),
+                               frames if render is not None and e == 0 else None)
+                  for e in range(episodes)]
+        returns, successes = zip(*played)
         env.close()
         gif = write_gif(frames, Path(render) / f"task{i}.gif") if render is not None else None
         scores.append(TaskScore(spec.label, i, episodes, float(np.mean(returns)),

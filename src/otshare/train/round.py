@@ -154,6 +154,8 @@ class RoundContext:
     relabel: Relabel | None
     overlap: bool  # overlap_rule() of this process
     n_actions: int
+    sampled: jax.Array = dataclasses.field(default_factory=lambda: jnp.asarray(False))
+    """``greedy=False`` for ``act_all``, on the device once (not transferred every step)."""
 
     @property
     def gamma(self) -> float | None:
@@ -184,8 +186,7 @@ def act_and_store(state, ctx: RoundContext) -> None:
     if state.agent_step < ctx.hp.learning_starts:
         actions = state.rng.integers(0, ctx.n_actions, size=n)
     else:
-        acts, state.key = ctx.steps.act_all(state.learners, state.obs, state.key,
-                                            jnp.asarray(False))
+        acts, state.key = ctx.steps.act_all(state.learners, state.obs, state.key, ctx.sampled)
         actions = np.asarray(acts)
     next_obs = np.empty_like(state.obs)  # stored: the true successor (terminal obs too)
     current = np.empty_like(state.obs)  # acted on next: the reset obs after an episode end

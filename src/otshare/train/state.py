@@ -4,7 +4,6 @@ written to and read from the run folder's checkpoint."""
 from __future__ import annotations
 
 import dataclasses
-import time
 from typing import Any
 
 import jax
@@ -105,5 +104,5 @@ def load_state(paths: run_dir.RunPaths, config) -> RunState:
             o, info = env.reset(seed=restart_seed(config.seed, i, state.agent_step))
             state.obs[i], state.pos[i] = o, agent_position(info)
         state.ep_return[:] = 0
-    state.window = Window(len(state.envs), started=time.perf_counter())
+    state.window = new_window(len(state.envs))
     return state
