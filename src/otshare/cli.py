@@ -400,8 +400,8 @@ def _command(argv: list[str]) -> str | None:
 
 def _train_default(argv: list[str]) -> TrainConfig:
     """Defaults of the train flags: the --config-file, else the --preset (train) or --suite
-    (compare), else TrainConfig(); then --learner's SAC setting. Named ones come from
-    :mod:`otshare.experiments.registry`."""
+    (compare), else TrainConfig(); then --learner's setting (a learner and its defaults).
+    Named ones come from :mod:`otshare.experiments.registry`."""
     import dataclasses as dc
 
     from otshare.config import load_config

@@ -58,17 +58,6 @@ def test_loss_and_target_match_a_float64_recomputation(double, dueling, huber):
     assert float(metrics["target_q"]) == pytest.approx(np.mean(y), rel=1e-5, abs=1e-6)
 
 
-def test_the_weight_scales_the_gradient_per_sample():
-    state, batch = _warm(), _batch(2)
-    grads = {}
-    for name, w in {"half": np.full(5, 0.5), "one": np.ones(5), "first": np.eye(5)[0]}.items():
-        g = jax.grad(lambda p, w=w: _loss(state, p, batch, w))(state.q_params)
-        grads[name] = jax.tree.leaves(g)
-    for a, b in zip(grads["half"], grads["one"]):
-        np.testing.assert_allclose(a, 0.5 * b, rtol=1e-5, atol=1e-7)
-    assert not all(np.allclose(a, b) for a, b in zip(grads["first"], grads["one"]))
-
-
 def _loss(state, params, batch, w):
     """The Huber loss of the update at ``params`` (targets from ``state``), written again."""
     swapped = state.replace(q_params=params)
@@ -80,7 +69,9 @@ def _loss(state, params, batch, w):
 
 
 def test_the_update_takes_one_clipped_adam_step_on_that_loss():
-    state, batch, w = _warm(), _batch(3), np.ones(5, np.float32)
+    # per-sample weights, one of them 0: the update's gradient is the weighted loss's
+    state, batch = _warm(), _batch(3)
+    w = np.array([1.0, 0.5, 0.0, 2.0, 1.0], np.float32)
     grads = jax.grad(lambda p: _loss(state, p, batch, w))(state.q_params)
     tx = optax.chain(optax.clip_by_global_norm(CFG.max_grad_norm),
                      optax.adam(CFG.learning_rate, eps=CFG.adam_eps))

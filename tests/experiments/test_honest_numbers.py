@@ -198,7 +198,7 @@ def test_a_thesis_section_keeps_one_budget(tmp_path):
 # --------------------------------------------------------------------------- 4: wording
 def test_a_users_comparison_never_says_reproduced(tmp_path):
     text = comparison(tmp_path / "cmp", MIN_SEEDS).read_text()
-    assert "reproduced" not in text and "A ~ B" in text
+    assert "reproduced" not in text and "| ot > none |" in text  # a verdict in compare's words
     for rule, level in (("none", 0.0), ("ot", 0.5)):
         for seed in range(MIN_SEEDS):
             fake_run(tmp_path / "runs" / f"{rule}-{seed}", rule, seed, level=level)

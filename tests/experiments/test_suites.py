@@ -25,4 +25,4 @@ def test_every_suite_declares_valid_groups(name):
     suite = get_suite(name)
     ids = TrainConfig(tasks=suite.tasks, groups=suite.groups).group_ids
     assert len(ids) == len(suite.tasks)
-    assert suite.total_steps == suite.steps_per_task * len(suite.tasks)
+    assert suite.train_config().total_steps == suite.steps_per_task * len(suite.tasks)

@@ -31,7 +31,13 @@ from flax import struct
 
 from otshare.agents.batch import Batch, check_batch
 from otshare.agents.config import DQNConfig
-from otshare.agents.networks import EnvSpec, ObsNetwork, init_network, make_network, split_batch
+from otshare.agents.networks import (
+    EnvSpec,
+    ObsNetwork,
+    init_network,
+    make_network,
+    split_batch,
+)
 
 __all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "epsilon", "init",
            "q_values", "td_target", "update", "update_body"]

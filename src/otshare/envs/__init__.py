@@ -17,10 +17,15 @@ from typing import Any
 
 import gymnasium
 
-from otshare.envs.multicolor import MULTICOLOR_ID, MultiColorRoomEnv, Task, multicolor_tasks
+from otshare.envs.make import make_env
+from otshare.envs.multicolor import (
+    MULTICOLOR_ID,
+    MultiColorRoomEnv,
+    Task,
+    multicolor_tasks,
+)
 from otshare.envs.rooms import GoalRoomEnv
 from otshare.envs.wrappers import wrap_minigrid
-from otshare.envs.make import make_env
 
 __all__ = [
     "TASKS",

@@ -70,16 +70,12 @@ def suite_config(name: str, quick: bool = False):
                               QUICK_EVAL_EPISODES if quick else EVAL_EPISODES)
 
 
-def _arms(entry: BeyondSuite):
-    return parse_arms(entry.arms)
-
-
 def beyond_specs(out: Path, quick: bool = False) -> list:
     """Every run of the experiment, suite after suite (:class:`~otshare.experiments.runner.RunSpec`)."""
     specs = []
     for entry in PLAN:
         seeds = range(QUICK_SEEDS if quick else entry.seeds)
-        specs += compare_specs(suite_config(entry.suite, quick), _arms(entry), seeds,
+        specs += compare_specs(suite_config(entry.suite, quick), parse_arms(entry.arms), seeds,
                                Path(out) / EXPERIMENT / entry.suite, "quick-" if quick else "")
     return specs
 
@@ -93,7 +89,7 @@ def write_plans(out: Path, quick: bool, outcomes: list[dict] | None = None,
         root = Path(out) / EXPERIMENT / entry.suite
         root.mkdir(parents=True, exist_ok=True)
         mine = [o for o in outcomes or [] if Path(o["run_dir"]).parent.parent == root.resolve()]
-        plan = {**make_plan(suite_config(entry.suite, quick), _arms(entry),
+        plan = {**make_plan(suite_config(entry.suite, quick), parse_arms(entry.arms),
                             range(QUICK_SEEDS if quick else entry.seeds), entry.suite, quick),
                 **(extra or {}), "outcomes": mine}
         write_record(root / COMPARE_FILE, plan)

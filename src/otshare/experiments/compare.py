@@ -17,6 +17,7 @@ from pathlib import Path
 
 from otshare.experiments.comparison import (
     COMPARE_FILE,
+    MIN_TASKS,
     RUNS_DIR,
     Arm,
     arm_of,
@@ -39,7 +40,6 @@ from otshare.provenance import command_line, machine_info
 __all__ = ["COMPARE_FILE", "MIN_TASKS", "RUNS_DIR", "Arm", "arm_of", "check_inputs",
            "check_runnable", "compare", "compare_specs", "make_plan", "parse_arms", "quick_sizes"]
 
-MIN_TASKS = 2
 """A comparison compares how tasks share experience: with one task there is nothing to share."""
 
 

@@ -23,10 +23,12 @@ from pathlib import Path
 
 from otshare.experiments.runner import RunSpec
 
-__all__ = ["COMPARE_FILE", "PER_RUN", "RUNS_DIR", "Arm", "arm_of", "compare_specs", "config_json",
+__all__ = ["COMPARE_FILE", "MIN_TASKS", "OUTPUT_ONLY", "PER_RUN", "RUNS_DIR", "Arm", "arm_of", "compare_specs", "config_json",
            "make_plan", "parse_arms", "quick_sizes", "shared_settings"]
 
 COMPARE_FILE = "compare.json"
+MIN_TASKS = 2
+"""A comparison compares how tasks share: it needs at least this many."""
 RUNS_DIR = "runs"
 
 
@@ -104,6 +106,9 @@ def compare_specs(base, arms: Sequence[Arm], seeds: Sequence[int], out: Path,
 
 
 PER_RUN = ("sharing", "share_reward", "seed")
+"""The settings each run of a comparison takes from compare's own flags (its arm and seed)."""
+OUTPUT_ONLY = ("tensorboard",)
+"""Settings that change what a run writes, not what it computes."""
 """The settings each run of a comparison sets itself; every other one is the comparison's."""
 
 

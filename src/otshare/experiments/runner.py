@@ -4,7 +4,8 @@ Each run is a :class:`RunSpec` (a name, a :class:`~otshare.config.TrainConfig` a
 directory) executed by :func:`otshare.train.train` in a process of its own. A sweep can be stopped
 and started again:
 
-* a run whose directory holds ``done.json`` (written after ``train`` returned) is *skipped*;
+* a run whose ``done.json`` holds the runner's own fields (written after ``train`` returned and
+  the post steps ran: :func:`is_finished`) is *skipped*;
 * a run whose directory holds a started run (``config.json`` and a checkpoint or metrics) is
   *continued* with :func:`otshare.train.resume`;
 * anything else is trained from the start.
@@ -26,7 +27,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import importlib
-import json
 import os
 import sys
 import time
@@ -35,8 +35,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from otshare.train.run_dir import RunPaths, read_done
-from otshare.train.run_dir import is_finished as run_finished
+from otshare.train.run_dir import RunPaths, read_done, read_run_config
 
 if TYPE_CHECKING:  # the real import happens in the worker, after its thread settings
     from otshare.config import TrainConfig
@@ -116,7 +115,7 @@ def is_finished(run_dir: Path) -> bool:
     (:func:`otshare.train.run_dir.is_finished`) and the runner recorded its post steps there.
     A run the trainer finished whose post steps never ran is continued (``resume`` has nothing
     left to train; the post steps then run)."""
-    return run_finished(run_dir) and "name" in read_done(run_dir)
+    return "name" in read_done(run_dir)  # {} when there is no done.json
 
 
 # --------------------------------------------------------------------------- the worker side
@@ -180,7 +179,7 @@ def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
             if paths.started():
                 # the saved config read as this version reads it: a field added since (with
                 # its default) is no difference
-                saved = config_json(config_from_dict(json.loads(paths.config.read_text())))
+                saved = config_json(read_run_config(paths))
                 if saved != config_json(cfg):
                     raise ValueError(
                         f"{root} holds a run with a different config; remove it or choose "

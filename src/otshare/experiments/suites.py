@@ -74,8 +74,7 @@ class Suite:
         setting = learner_setting(self.learner)
         return setting.apply(TrainConfig(
             tasks=self.tasks, groups=self.groups, total_steps=per_task * len(self.tasks),
-            eval_every=max(1, per_task // eval_points), eval_episodes=eval_episodes,
-            **{setting.algo: setting.hp}))
+            eval_every=max(1, per_task // eval_points), eval_episodes=eval_episodes))
 
 
 _MT3 = ("MiniGrid-LavaGapS7-v0", "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-MemoryS11-v0")

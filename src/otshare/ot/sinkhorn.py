@@ -8,7 +8,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import check_count, check_metric, check_p, check_pair, check_positive, cost_matrix
+from ._checks import (
+    check_count,
+    check_metric,
+    check_p,
+    check_pair,
+    check_positive,
+    cost_matrix,
+)
 from .kernels import sinkhorn_log_jax
 from .result import OTResult, marginal_error
 

@@ -10,8 +10,10 @@ numbers and claims beside ours with a verdict: **reproduced**, **not reproduced*
 reported as "not run". Given a single run directory it writes a short report of that run.
 
 One module per part: :mod:`.common` (loading runs, the document, curves),
-:mod:`.verdicts` (the verdict rules), :mod:`.thesis` (the thesis's experiments),
-:mod:`.single` (runs outside an experiment), :mod:`.build` (the entry point).
+:mod:`.verdicts` (the verdict rules), :mod:`.thesis` and :mod:`.thesis_ppo` (the thesis's
+experiments), :mod:`.compare` (a comparison of arms), :mod:`.weights` (the sharing weights),
+:mod:`.costs` (what runs cost), :mod:`.beyond` (the beyond-the-thesis claims), :mod:`.single`
+(one run), :mod:`.build` (the entry point).
 """
 
 from otshare.experiments.report.build import build_report

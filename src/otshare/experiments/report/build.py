@@ -7,7 +7,8 @@ What the directory is decides the report:
 * a reproduction (``sweep.json``, from ``otshare reproduce``): the requested experiments'
   sections, with the thesis's claims and verdicts, and the beyond-the-thesis section;
 * any other folder of runs: the thesis sections of the thesis experiments it holds runs of,
-  and the other runs compared by task set (rules x seeds, as ``otshare compare`` does).
+  and the other runs compared per setting (every setting but the arm and the seed:
+  :func:`setting_of`; rules x seeds, as ``otshare compare`` does).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
+from otshare.experiments.comparison import OUTPUT_ONLY, PER_RUN
 from otshare.experiments.report import thesis, thesis_ppo
 from otshare.experiments.report.beyond import WORDS, section_beyond
 from otshare.experiments.report.common import (
@@ -35,7 +37,7 @@ from otshare.experiments.report.compare import (
 )
 from otshare.experiments.report.single import single_run
 from otshare.experiments.report.verdicts import VERDICTS
-from otshare.experiments.sweep import SWEEP_FILE
+from otshare.experiments.sweep import SWEEP_FILE, read_record
 
 THESIS_SECTIONS = ("toy", "ppo-corner", "left-right", "multicolor")
 
@@ -72,7 +74,7 @@ def _header(doc: _Doc, sweep: dict) -> None:
         doc.add("")
 
 
-PER_RUN_KEYS = ("sharing", "share_reward", "seed", "tensorboard")
+PER_RUN_KEYS = PER_RUN + OUTPUT_ONLY
 """What differs between the runs of one comparison (the arm and the seed) or does not change a
 run's results (TensorBoard output); every other setting of two runs compared must be equal."""
 
@@ -191,7 +193,7 @@ def build_report(sweep_dir: Path) -> Path:
         return build_compare_report(root)
     sweep = {}
     if (root / SWEEP_FILE).is_file():
-        sweep = json.loads((root / SWEEP_FILE).read_text())
+        sweep = read_record(root / SWEEP_FILE)
     runs = [r for r in load_runs(root) if not _in_comparison(r, root)]
     beyond_dir = root / "beyond"
     if not runs and not (root / "toy" / "table.json").is_file() and not beyond_dir.is_dir():

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from otshare.experiments import aggregate as agg
-from otshare.experiments.comparison import COMPARE_FILE, RUNS_DIR, arm_of
+from otshare.experiments.comparison import COMPARE_FILE, MIN_TASKS, RUNS_DIR, arm_of
 from otshare.experiments.report.common import (
     FIG_DIR,
     N_BOOT,
@@ -210,7 +210,7 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
 
     group_ids = parse_groups(tuple(plan.get("groups", ())), tuple(tasks))
     data: dict = {"arms": {}, "min_seeds": MIN_SEEDS}
-    if len(tasks) < 2:
+    if len(tasks) < MIN_TASKS:
         doc.add("One task: there is no other task to share with, so every rule trains it alone "
                 "(as none); differences between the rules are differences between seeds.", "")
     _few_seeds_note(doc, arms)
@@ -293,7 +293,7 @@ def build_compare_report(root: Path) -> Path:
     except (OSError, json.JSONDecodeError) as err:
         raise FileNotFoundError(f"{plan_path} cannot be read ({err}); is {root} the --out of "
                                 "`otshare compare`?") from None
-    if len(plan.get("tasks", [])) < 2:
+    if len(plan.get("tasks", [])) < MIN_TASKS:
         raise ValueError(f"{plan_path} is a comparison of {len(plan.get('tasks', []))} task(s); "
                          "a comparison needs at least 2 tasks (otshare compare refuses fewer "
                          "now): report its runs one by one with otshare report RUN_DIR")

@@ -1,5 +1,6 @@
-"""The thesis's experiments in the report: Table 4.1, Tables 4.3 / 4.4 and Fig. 4.4 (PPO in the
-corner rooms), Fig. 4.6 (left/right rooms), Figs. 4.8 / 4.9 (multi-colour rooms).
+"""The thesis's experiments in the report: Table 4.1, Fig. 4.6 (left/right rooms), Figs. 4.8 / 4.9
+(multi-colour rooms), and which runs belong to which experiment; Tables 4.3 / 4.4 and Fig. 4.4
+(PPO in the corner rooms) are :mod:`.thesis_ppo`'s.
 
 Each section puts the thesis's numbers and claims beside ours, with a verdict by
 :mod:`otshare.experiments.report.verdicts`.
@@ -13,8 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from otshare.agents.registry import get_learner
+from otshare.agents.registry import LEARNERS, get_learner
+from otshare.config import config_json
 from otshare.experiments import aggregate as agg
+from otshare.experiments.comparison import OUTPUT_ONLY
 from otshare.experiments.report.common import (
     FIG_DIR,
     N_BOOT,
@@ -69,18 +72,17 @@ PAIRS_4_4 = (("TopLeft", "TopRight"), ("TopLeft", "BottomRight"), ("TopRight", "
 BUDGET_KEYS = ("total_steps", "eval_every", "eval_episodes")
 """A run's budget: what ``otshare reproduce`` sizes (full or quick) and a thesis experiment's
 run may change; runs of two budgets are never pooled (the report keeps one per section)."""
-_OUTPUT_KEYS = ("seed", "sharing", "tensorboard")
+_OUTPUT_KEYS = ("seed", "sharing") + OUTPUT_ONLY
 
 
 def _thesis_config(name: str, n_tasks: int) -> dict | None:
     """The settings (``config.json`` as a dict) of a thesis experiment's runs, from its preset."""
-    from otshare.config import config_to_dict
     from otshare.experiments.presets import get_preset
 
     preset = {"ppo-corner": "corner-ppo", "left-right": "left-right"}.get(
         name, f"multicolor-{n_tasks}")
     try:
-        return json.loads(json.dumps(config_to_dict(get_preset(preset))))
+        return config_json(get_preset(preset))
     except ValueError:  # no preset of that many multi-colour agents
         return None
 
@@ -98,7 +100,8 @@ def has_thesis_settings(run: Run, name: str) -> bool:
         return False
     algo = thesis["algo"]
     skip = set(BUDGET_KEYS) | set(_OUTPUT_KEYS) | {"tasks"}
-    skip |= {k for k in ("sac", "ppo", "cds") if k != algo}  # the other learners' options
+    skip |= {k for k in LEARNERS if k != algo}  # the other learners' options
+    skip.add("cds")  # the cds rule's options (no thesis rule)
     if cfg.get("sharing") != "ot":
         skip.add("ot")
     return all(cfg.get(k, v) == v for k, v in thesis.items() if k not in skip)

@@ -27,9 +27,6 @@ in a simulation (docs/compare.md) such intervals held the true difference far le
 95%. From 3 seeds on every task has 10 distinct resamples and the intervals come close enough to
 their nominal coverage to decide a pair; fewer seeds give the numbers, not a verdict."""
 
-COMPARE_VERDICTS = ("A > B", "A ~ B", "inconclusive")
-"""The words of a comparison's pairwise verdicts (a user's comparison tests no thesis claim, so
-it never says "reproduced"); "not computed" when an arm has fewer than :data:`MIN_SEEDS`."""
 COMPARE_VERDICT_TEXT = (
     "d = A - B with its 95% CI: A > B if CI low > 0 (B > A if CI high < 0); A ~ B if the CI lies "
     "inside (-margin, margin) (no difference beyond a negligible margin); else inconclusive")

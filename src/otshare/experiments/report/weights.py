@@ -104,9 +104,12 @@ def has_groups(group_ids: Sequence[int]) -> bool:
     return vals.size > 0 and np.ptp(vals) > 0
 
 
-# --------------------------------------------------------------------------- verdicts
+# --------------------------------------------------------------------------- the figure
 def plot_weights(doc: _Doc, root: Path, arms: dict, tasks: Sequence[str],
-                  group_ids: Sequence[int], prefix: str = "") -> dict:
+                 group_ids: Sequence[int], prefix: str = "") -> dict:
+    """The weights figure of the weighting arms (``arms``: name -> ArmResults): each arm's mean
+    task x task matrix (heatmap) and its weights over training; returns per arm the matrix and
+    its rank correlation with the declared groups (for compare.json), {} if no arm weighs."""
     weighted = {a: r for a, r in arms.items() if r.rule not in CONSTANT_WEIGHT_RULES}
     out = {}
     if not weighted or len(tasks) < 2:  # one task: no pair of tasks, nothing was shared
