@@ -15,17 +15,17 @@ and nothing subtracted. For each number of tasks (2 and 6, the thesis's multi-co
 flattened observations, 50 fresh directions per update, host NumPy), identical otherwise (same
 seed). Each is first advanced past ``learning_starts`` plus a few update rounds (this compiles the
 jitted steps). Then segments of ``rounds`` rounds are run alternately for the two rules, in a random
-order each repeat, by calling ``_run`` with ``total_steps`` raised by one segment; the time of a
-segment is the growth of ``RunState.elapsed``, which ``_run`` accumulates over the loop body (act,
+order each repeat, by calling ``loop.run_replay`` with ``total_steps`` raised by one segment; the time of a
+segment is the growth of ``RunState.elapsed``, which ``loop.run_replay`` accumulates over the loop body (act,
 env step, buffer add, sampling, sharing rule, jitted self + share update, metric sums) and which
-leaves out the evaluation and checkpoint that ``_run`` does when a segment ends (with
+leaves out the evaluation and checkpoint that ``loop.run_replay`` does when a segment ends (with
 ``eval_episodes=1``; they are not part of a round). A round is one env step of every agent plus its
 self and share update (``share_with="random"``: one share update per agent per round).
 
 The ``ot`` overhead is the median over repeats of the within-repeat ratio
 ``time(ot segment) / time(full segment) - 1`` (paired, so load from other processes on this shared
 machine hits both alike). The host time of the rule itself is also timed alone (``n`` calls of the
-rule on batches of the same shape, as ``_run`` makes them) to explain the difference.
+rule on batches of the same shape, as ``loop.run_replay`` makes them) to explain the difference.
 
 Two settings, each for 2 and 6 tasks: this process as it is started (on this machine it may use
 both CPUs, as a single ``otshare train`` does, so the ``ot`` round computes the rule on the host
@@ -272,7 +272,7 @@ def exp_batched_sliced_weights(fa, fp, fn, rng, n_projections=50, max_weight=1.0
 
 
 def exp_compare_rule(n_tasks: int, repeats: int = 7) -> dict:
-    """EXPERIMENT: ms per round of the rule loop as ``_run`` calls it vs the batched prototype."""
+    """EXPERIMENT: ms per round of the rule loop as ``loop.run_replay`` calls it vs the batched prototype."""
     from otshare.sharing import OTConfig, make_rule
 
     rng = np.random.default_rng(0)

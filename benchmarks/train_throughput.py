@@ -33,9 +33,9 @@ Targets: steady time per agent-update flat within 20% from 2 to 12 tasks (max ov
 n - 1 <= 0.2); peak memory of the 6-task run under 1.5 GiB.
 
 ``--profile N ...`` runs an instrumented copy of the run (in the same process, one run per N): the
-trainer's own ``_init_state`` and ``_run``, with timing wrappers around the functions ``_run`` calls
-(``_act_all`` and the jitted steps with ``block_until_ready``; ``env.step`` / ``env.reset``;
-``add``; ``sample``; ``_features``; the sharing rule; ``evaluate``; ``_save_checkpoint``) so that a
+trainer's own ``state.init_state`` and ``loop.run_replay``, with timing wrappers around the functions it calls
+(the round's ``act_all`` and jitted steps with ``block_until_ready``; ``env.step`` / ``env.reset``;
+``add``; ``sample``; ``round.features``; the sharing rule; ``evaluate``; ``save_state``) so that a
 round's time is split into sections, plus a cProfile of a second run. This is measurement only:
 nothing of ``src/`` is changed (the wrappers are set on the module objects of this process).
 """
@@ -303,8 +303,8 @@ def profile(task_counts: list[int], quick: bool) -> dict:
 def print_profile(res: dict) -> None:
     for r in res["runs"]:
         print(f"\n{r['n_tasks']} tasks, {r['agent_steps']} agent steps (learning_starts "
-              f"{r['learning_starts']}); _run {r['run_s']:.1f} s, init {r['init_s']:.1f} s")
-        print(f"| {'section':36s} | {'s':>7s} | {'% of _run':>9s} | {'calls':>6s} | {'ms/call':>8s} |")
+              f"{r['learning_starts']}); run_replay {r['run_s']:.1f} s, init {r['init_s']:.1f} s")
+        print(f"| {'section':36s} | {'s':>7s} | {'% of run':>9s} | {'calls':>6s} | {'ms/call':>8s} |")
         print(f"|{'-' * 38}|{'-' * 9}|{'-' * 11}|{'-' * 8}|{'-' * 10}|")
         for name, t in r["sections_s"].items():
             c = r["calls"][name]
