@@ -122,3 +122,11 @@ def test_the_trainer_runs_dqn_through_the_registry_and_it_shares(tmp_path):
     assert len(rows) == 4 and set(dqn.METRIC_NAMES) <= set(rows[0])
     assert all(float(r["share_weight"]) == 1.0 for r in rows)
     assert float(rows[-1]["epsilon"]) < 1.0
+
+
+def test_double_dqn_picks_with_the_online_network_and_values_with_the_target():
+    online = jnp.array([[1.0, 3.0], [5.0, 0.0]])  # picks action 1, then action 0
+    target = jnp.array([[2.0, 0.5], [1.0, 4.0]])
+    r, d = jnp.array([1.0, 0.0]), jnp.array([0.0, 0.0])
+    np.testing.assert_allclose(dqn.td_target(online, target, r, d, 0.5, True), [1.25, 0.5])
+    np.testing.assert_allclose(dqn.td_target(online, target, r, d, 0.5, False), [2.0, 2.0])
