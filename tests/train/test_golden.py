@@ -7,10 +7,16 @@ with ``tests/train/golden/<case>.json``, written on the day the case was added. 
 any digit fails. When a change is *meant* to change a run's numbers, regenerate and say in the
 commit which rows changed and why::
 
-    .venv/bin/python tests/train/test_golden.py            # rewrites tests/train/golden/*.json
+    .venv/bin/python tests/train/test_golden.py     # rewrites tests/train/golden/<this cpu>/*.json
 
-The values depend on the XLA build and the CPU's instruction set: the files record the versions
-they were written with, and on another JAX version the test is skipped rather than failed.
+The values depend on the XLA build and the CPU's instruction set (XLA compiles for the host:
+the same run on an AVX-512 Intel Xeon and on an AVX2 AMD EPYC differs from the 6th digit of the
+first losses on, and a sampled action flips within 320 steps). So the files are kept per CPU,
+in ``golden/<cpu>/`` with ``<cpu>`` = the vendor and SIMD flags (:func:`cpu_name`); the first
+set, written on an Intel Xeon whose flags were not recorded, is ``golden/GenuineIntel/`` and
+serves any Intel CPU without a set of its own. On a CPU with no set, or another JAX version,
+the test is skipped rather than failed. A new CPU's set must be written from a commit whose
+numbers are trusted (``git stash`` the change first), never from the change under test.
 """
 
 from __future__ import annotations
@@ -23,7 +29,35 @@ from pathlib import Path
 
 import pytest
 
-GOLDEN = Path(__file__).parent / "golden"
+GOLDEN_ROOT = Path(__file__).parent / "golden"
+SIMD_FLAGS = ("avx", "avx2", "fma", "avx512f", "avx512bw", "avx512dq", "avx512vl", "avx512_bf16",
+              "avx512_fp16", "avx512_vnni", "avx_vnni", "amx_tile")
+"""The /proc/cpuinfo flags that change what XLA's CPU backend compiles."""
+
+
+def cpu_name() -> str:
+    """``<vendor>-<SIMD flags>`` of this machine, e.g. ``AuthenticAMD-avx-avx2-fma``."""
+    vendor, flags = "unknown", set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "vendor_id":
+                vendor = value.strip()
+            elif key.strip() == "flags":
+                flags = set(value.split())
+                break
+    except OSError:
+        pass
+    return "-".join([vendor] + [f for f in SIMD_FLAGS if f in flags])
+
+
+def golden_dir() -> Path | None:
+    """This CPU's golden set: its own, else its vendor's (module docstring), else None."""
+    name = cpu_name()
+    for candidate in (name, name.split("-")[0]):
+        if (GOLDEN_ROOT / candidate).is_dir():
+            return GOLDEN_ROOT / candidate
+    return None
 # Columns renamed since the golden files were written: new name -> name in the files.
 RENAMED: dict[str, str] = {}
 
@@ -90,7 +124,10 @@ CASES = ("sac-none", "sac-full", "sac-ot", "sac-ot-all-3tasks", "sac-cds-all-3ta
 @pytest.mark.slow
 @pytest.mark.parametrize("name", CASES)
 def test_run_matches_its_golden_values(name, tmp_path):
-    golden = json.loads((GOLDEN / f"{name}.json").read_text())
+    where = golden_dir()
+    if where is None:
+        pytest.skip(f"no golden values for this CPU ({cpu_name()}); see the module docstring")
+    golden = json.loads((where / f"{name}.json").read_text())
     if golden["versions"]["jax"] != _versions()["jax"]:
         pytest.skip(f"golden values written with jax {golden['versions']['jax']}")
     got = _run(name, tmp_path / name)
@@ -108,9 +145,11 @@ def _diff(got: dict, want: dict) -> str:
 
 
 def test_golden_files_cover_every_case_and_hold_values():
-    for name in CASES:
-        data = json.loads((GOLDEN / f"{name}.json").read_text())
-        assert data["metrics"], name
+    sets = [d for d in GOLDEN_ROOT.iterdir() if d.is_dir()]
+    assert sets
+    for name, where in ((n, d) for d in sets for n in CASES):
+        data = json.loads((where / f"{name}.json").read_text())
+        assert data["metrics"], (where.name, name)
         returns = [float(r["eval_return"]) for r in data["metrics"]]
         assert all(math.isfinite(r) for r in returns), name
 
@@ -118,13 +157,14 @@ def test_golden_files_cover_every_case_and_hold_values():
 def main() -> None:
     import tempfile
 
-    GOLDEN.mkdir(exist_ok=True)
+    where = GOLDEN_ROOT / cpu_name()  # this CPU's own set
+    where.mkdir(parents=True, exist_ok=True)
     names = sys.argv[1:] or CASES
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
-            data = {"versions": _versions(), **_run(name, Path(tmp) / name)}
-            (GOLDEN / f"{name}.json").write_text(json.dumps(data, indent=1) + "\n")
-            print(f"wrote {GOLDEN / name}.json: {len(data['metrics'])} metrics rows, "
+            data = {"versions": _versions(), "cpu": cpu_name(), **_run(name, Path(tmp) / name)}
+            (where / f"{name}.json").write_text(json.dumps(data, indent=1) + "\n")
+            print(f"wrote {where / name}.json: {len(data['metrics'])} metrics rows, "
                   f"{len(data['sharing'])} sharing rows")
 
 
