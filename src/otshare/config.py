@@ -199,6 +199,14 @@ class TrainConfig:
                 f"random steps first, then an update every {every}) is past the steps of each "
                 f"task ({self.agent_steps} = total_steps {self.total_steps} // {len(self.tasks)} "
                 f"tasks); raise --total-steps or lower --{self.algo}.learning-starts")
+        if learner.shares and hp.num_envs > 1:
+            for name, steps in (("total_steps // tasks", self.agent_steps),
+                                ("eval_every", self.eval_every)):
+                if steps % hp.num_envs:
+                    raise ValueError(
+                        f"{name} ({steps}) must be a multiple of {self.algo}'s num_envs "
+                        f"({hp.num_envs}): each round steps every env of each task once; "
+                        f"change --total-steps, --eval-every or --{self.algo}.num-envs")
         if self.sharing == "oracle" and not self.groups:
             raise ValueError(
                 "the oracle rule needs declared groups: give --groups (e.g. --groups 0+1 2+3) "

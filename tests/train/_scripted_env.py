@@ -24,6 +24,19 @@ def reward(t: int, action: int, terminated: bool) -> float:
     return 0.01 * t + 0.1 * action + (1.0 if terminated else 0.0)
 
 
+def n_step_row(episode: int, step: int, n_step: int, left: int, actions, gamma: float):
+    """What an n-step buffer row must hold for the step taken at ``step`` of ``episode`` when
+    ``left`` steps of its env (this one included) were stored after it and ``actions`` are the
+    actions of those steps: ``(m, discounted reward, terminated)`` with ``m`` the rewards summed
+    (cut at the episode's end and at the newest step)."""
+    length = TERM_LEN if episode % 2 else TRUNC_LEN
+    m = min(n_step, int(length - step), left)
+    total = sum(gamma**j * reward(step + 1 + j, actions[j],
+                                  episode % 2 == 1 and step + 1 + j == TERM_LEN)
+                for j in range(m))
+    return m, total, float(episode % 2 == 1 and step + m == TERM_LEN)
+
+
 def relabelled(marker: int, t):
     """The reward function of task ``marker`` applied to steps ending at step ``t``."""
     t = np.asarray(t, np.float32)

@@ -12,7 +12,7 @@ import dataclasses
 import jax
 import numpy as np
 import pytest
-from _scripted_env import TERM_LEN, TRUNC_LEN, relabelled, reward, tasks
+from _scripted_env import TERM_LEN, TRUNC_LEN, n_step_row, relabelled, reward, tasks
 
 from otshare.agents import sac
 from otshare.agents.networks import spec_from_spaces
@@ -144,16 +144,12 @@ def test_n_step_rows_sum_rewards_until_the_episode_ends(tmp_path):
     for i in range(n):
         for t in range(steps):
             _, episode, step, _ = d.obs[i, t]
-            length = TERM_LEN if episode % 2 else TRUNC_LEN
-            m = min(n_step, int(length - step), steps - t)  # cut at the episode end, the newest row
-            acts = d.action[i, t:t + m]
-            want = sum(gamma**j * reward(step + 1 + j, acts[j],
-                                         episode % 2 == 1 and step + 1 + j == TERM_LEN)
-                       for j in range(m))
+            acts = d.action[i, t:t + n_step]
+            m, want, term = n_step_row(episode, step, n_step, steps - t, acts, gamma)
             assert d.steps[i, t] == m
             assert d.reward[i, t] == pytest.approx(want, rel=1e-6)
-            np.testing.assert_array_equal(d.next_obs[i, t], [i, episode, step + m, acts[-1]])
-            assert d.terminated[i, t] == float(episode % 2 == 1 and step + m == TERM_LEN)
+            np.testing.assert_array_equal(d.next_obs[i, t], [i, episode, step + m, acts[m - 1]])
+            assert d.terminated[i, t] == term
 
 
 @pytest.mark.slow

@@ -12,9 +12,33 @@ from typing import Literal
 
 from otshare import checks
 
-__all__ = ["DQNConfig", "Encoder", "PPOConfig", "SACConfig"]
+__all__ = ["DQNConfig", "Encoder", "PPOConfig", "SACConfig", "updates_due"]
 
 Encoder = Literal["flat", "conv"]
+
+
+def updates_due(hp, before: int, after: int) -> int:
+    """The updates a replay learner makes while each task's env steps go from ``before`` to
+    ``after``: ``gradient_steps`` for every step ``s`` in ``(before, after]`` with
+    ``s >= learning_starts`` and ``s % update_frequency == 0`` (``hp``: a replay learner's
+    hyper-parameters). One round of one env per task (``after = before + 1``) is the thesis's
+    "update at every step from learning_starts on"; a round of 8 envs with ``update_frequency``
+    4 makes 2 (a replay ratio of 0.25). The trainer's rounds
+    (:func:`otshare.train.round.play_round`) and compare's cost columns both count with this.
+
+    >>> from types import SimpleNamespace as hp
+    >>> updates_due(hp(learning_starts=0, update_frequency=4, gradient_steps=1), 0, 8)
+    2
+    >>> updates_due(hp(learning_starts=20, update_frequency=1, gradient_steps=1), 0, 40)
+    21
+    >>> updates_due(hp(learning_starts=10, update_frequency=3, gradient_steps=2), 8, 12)
+    2
+    """
+    first = max(before + 1, hp.learning_starts)
+    if after < first:
+        return 0
+    every = hp.update_frequency
+    return hp.gradient_steps * (after // every - (first - 1) // every)
 
 
 def _positive(cfg, names: tuple[str, ...]) -> None:
@@ -39,11 +63,15 @@ def _network(cfg) -> None:
 
 
 def _replay(cfg) -> None:
-    """The checks of a replay learner's replay settings."""
+    """The checks of a replay learner's replay settings (after :func:`_positive`)."""
     name = type(cfg).__name__
     if cfg.buffer_size < cfg.n_step:
         raise ValueError(f"{name}.buffer_size ({cfg.buffer_size}) must be >= n_step "
                          f"({cfg.n_step}): an n-step row is extended for n - 1 steps")
+    if cfg.buffer_size < cfg.n_step * cfg.num_envs:
+        raise ValueError(f"{name}.buffer_size ({cfg.buffer_size}) must be >= n_step * num_envs "
+                         f"({cfg.n_step} * {cfg.num_envs}): a round writes num_envs rows per "
+                         "task and an n-step row is extended for n - 1 rounds")
     if cfg.learning_starts < 0:
         raise ValueError(f"{name}.learning_starts must be >= 0, got {cfg.learning_starts}")
     if not 0.0 < cfg.tau <= 1.0:
@@ -61,7 +89,11 @@ class SACConfig:
     learning_starts: int = 400
     """Env steps of uniformly random actions before the first update (used by trainers)."""
     update_frequency: int = 1
-    """Env steps between updates; 1 = update every env step (used by trainers)."""
+    """Env steps (of each task) between updates; 1 = update every env step (used by trainers)."""
+    gradient_steps: int = 1
+    """Updates each time an update is due: the replay ratio is gradient_steps / update_frequency updates per env step of each task (used by trainers)."""
+    num_envs: int = 1
+    """Environments per task, stepped together each round (batched acting; used by trainers)."""
     n_step: int = 1
     """Rewards summed before bootstrapping: 1 is the one-step target (thesis); n > 1 the n-step return, cut at episode ends (used by trainers)."""
     gamma: float = 0.99
@@ -94,8 +126,9 @@ class SACConfig:
     def __post_init__(self) -> None:
         if not checks.active():  # parsing the command line: checked once parsed
             return
-        _positive(self, ("buffer_size", "batch_size", "update_frequency", "n_step", "q_lr",
-                         "policy_lr", "alpha_lr", "adam_eps", "target_network_frequency", "alpha"))
+        _positive(self, ("buffer_size", "batch_size", "update_frequency", "gradient_steps",
+                         "num_envs", "n_step", "q_lr", "policy_lr", "alpha_lr", "adam_eps",
+                         "target_network_frequency", "alpha"))
         _replay(self)
         _unit(self, ("gamma", "target_entropy_scale"))
         _network(self)
@@ -166,7 +199,11 @@ class DQNConfig:
     learning_starts: int = 1_000
     """Env steps of uniformly random actions before the first update (used by trainers)."""
     update_frequency: int = 1
-    """Env steps between updates; 1 = update every env step (used by trainers)."""
+    """Env steps (of each task) between updates; 1 = update every env step (used by trainers)."""
+    gradient_steps: int = 1
+    """Updates each time an update is due: the replay ratio is gradient_steps / update_frequency updates per env step of each task (used by trainers)."""
+    num_envs: int = 1
+    """Environments per task, stepped together each round (batched acting; used by trainers)."""
     n_step: int = 3
     """Rewards summed before bootstrapping, cut at episode ends (used by trainers)."""
     gamma: float = 0.99
@@ -201,9 +238,9 @@ class DQNConfig:
     def __post_init__(self) -> None:
         if not checks.active():  # parsing the command line: checked once parsed
             return
-        _positive(self, ("buffer_size", "batch_size", "update_frequency", "n_step",
-                         "learning_rate", "adam_eps", "max_grad_norm", "target_network_frequency",
-                         "exploration_updates"))
+        _positive(self, ("buffer_size", "batch_size", "update_frequency", "gradient_steps",
+                         "num_envs", "n_step", "learning_rate", "adam_eps", "max_grad_norm",
+                         "target_network_frequency", "exploration_updates"))
         _replay(self)
         _unit(self, ("gamma", "epsilon_start", "epsilon_end"))
         _network(self)

@@ -11,7 +11,8 @@ A learner is a module of pure functions on typed state (``otshare.agents.sac``,
     weight, key) -> (state, metrics)`` (unjitted, so the trainer can ``vmap`` and fuse it),
     ``q_values(state, obs) -> (Q1, Q2)`` (for rules that need them, e.g. cds), ``Batch`` and
     ``METRIC_NAMES``; its hyper-parameters carry the replay settings (``buffer_size``,
-    ``batch_size``, ``learning_starts``, ``update_frequency``, ``n_step``, ``gamma``).
+    ``batch_size``, ``learning_starts``, ``update_frequency``, ``gradient_steps``, ``num_envs``,
+    ``n_step``, ``gamma``).
 ``rollout`` (on-policy; each task alone, no sharing)
     trained task by task (:mod:`otshare.train.onpolicy`). The module provides ``init``, ``act``,
     ``act_step(state, obs, key, t) -> (action, log_prob, value)``, ``Rollout`` and
@@ -36,15 +37,25 @@ __all__ = ["LEARNERS", "Learner", "get_learner", "learner_of"]
 Kind = Literal["replay", "rollout"]
 
 
+def _replay_parts(hp) -> str:
+    """The replay settings a run's header shows; envs per task and the replay ratio only when
+    they are not the thesis's one env and one update per step."""
+    parts = f"n-step {hp.n_step}, buffer {hp.buffer_size}, batch {hp.batch_size}"
+    if hp.num_envs > 1:
+        parts += f", {hp.num_envs} envs per task"
+    ratio = hp.gradient_steps / hp.update_frequency
+    if ratio != 1:
+        parts += f", {ratio:g} updates per step"
+    return f"{parts}, {hp.learning_starts} random steps first"
+
+
 def _describe_sac(hp) -> str:
-    return (f"SAC (n-step {hp.n_step}, buffer {hp.buffer_size}, batch {hp.batch_size}, "
-            f"{hp.learning_starts} random steps first)")
+    return f"SAC ({_replay_parts(hp)})"
 
 
 def _describe_dqn(hp) -> str:
     parts = [p for p, on in (("double", hp.double), ("dueling", hp.dueling)) if on]
-    return (f"DQN ({' '.join(parts) or 'plain'}, n-step {hp.n_step}, buffer {hp.buffer_size}, "
-            f"batch {hp.batch_size}, {hp.learning_starts} random steps first)")
+    return f"DQN ({' '.join(parts) or 'plain'}, {_replay_parts(hp)})"
 
 
 def _describe_ppo(hp) -> str:

@@ -1,6 +1,7 @@
 """Replay buffers of all tasks in one set of preallocated NumPy arrays.
 
-Rounds are synchronous (every task adds one transition per round, thesis Algorithm 6), so the
+Rounds are synchronous (every task adds one transition per round, thesis Algorithm 6; with
+``num_envs`` environments per task, one per env), so the
 buffers of the ``n`` tasks are stored as arrays with a leading task axis and filled together. One
 fancy-indexing gather then samples the batches of every task at once, which keeps host work per
 round small (see ``benchmarks/NOTES.md``).
@@ -48,8 +49,9 @@ class Transitions(NamedTuple):
 class ReplayBuffers(NamedTuple):
     """Ring buffers of ``n_tasks`` tasks; ``size`` and ``cursor`` are shared (synchronous adds).
 
-    ``open`` counts, per task, the rows just before the cursor whose n-step return the next step
-    still extends (0 after an episode end; at most ``n_step - 1``).
+    ``open`` counts, per env (``n_tasks * num_envs``), the rows of that env just before the cursor
+    whose n-step return the next step still extends (0 after an episode end; at most
+    ``n_step - 1``).
     """
 
     data: Transitions  # arrays of shape (n_tasks, capacity, ...)
@@ -81,7 +83,7 @@ def machine_memory() -> int | None:
 
 def init_buffers(
     n_tasks: int, capacity: int, obs_shape: tuple[int, ...], obs_dtype: np.dtype,
-    info_width: int = 0,
+    info_width: int = 0, streams: int = 1,
 ) -> ReplayBuffers:
     """Empty buffers; observations keep their own dtype (uint8 MiniGrid images stay 1 byte);
     ``info_width`` float32 values of relabel info per transition. ``ValueError`` if they would
@@ -105,36 +107,41 @@ def init_buffers(
         info=np.zeros(shape + (info_width,), np.float32),
         steps=np.ones(shape, np.int32),
     )
-    return ReplayBuffers(data, 0, 0, np.zeros(n_tasks, np.int64))
+    return ReplayBuffers(data, 0, 0, np.zeros(n_tasks * streams, np.int64))
 
 
 def add(buffers: ReplayBuffers, step: Transitions, ended: np.ndarray | None = None,
-        n_step: int = 1, gamma: float = 1.0) -> ReplayBuffers:
-    """Store one transition per task (arrays with leading axis n_tasks); overwrites the oldest.
+        n_step: int = 1, gamma: float = 1.0, streams: int = 1) -> ReplayBuffers:
+    """Store one transition per env (arrays with leading axis ``n_tasks * streams``, the envs of
+    task ``t`` at ``t * streams ... t * streams + streams - 1``); overwrites the oldest.
 
-    ``step.steps`` is ignored (a new row holds one step). With ``n_step > 1``, ``ended`` (n_tasks,)
-    says which tasks' episodes ended with this step, and the step also extends the returns of the
-    open rows before it (see the module docstring).
+    The ``streams`` envs of a task write ``streams`` consecutive rows of its buffer each round,
+    so env ``e``'s row of ``j`` rounds ago is ``streams * j`` rows before its new one.
+    ``step.steps`` is ignored (a new row holds one step). With ``n_step > 1``, ``ended``
+    (one flag per env) says which envs' episodes ended with this step, and the step also extends
+    the returns of the open rows of the same env before it (see the module docstring).
     """
     c, cap = buffers.cursor, buffers.capacity
+    n = step.action.shape[0] // streams
+    rows = (c + np.arange(streams)) % cap
     for name, field, value in zip(Transitions._fields, buffers.data, step):
         if name != "steps":
-            field[:, c] = value
+            field[:, rows] = value.reshape((n, streams) + value.shape[1:])
     d = buffers.data
-    d.steps[:, c] = 1
+    d.steps[:, rows] = 1
     opened = buffers.open
     if n_step > 1:
         for j in range(1, n_step):
-            tasks = np.nonzero(opened >= j)[0]
-            if tasks.size == 0:
+            env = np.nonzero(opened >= j)[0]  # flat env index: task * streams + e
+            if env.size == 0:
                 break
-            row = (c - j) % cap
-            d.reward[tasks, row] += np.float32(gamma**j) * step.reward[tasks]
-            d.next_obs[tasks, row] = step.next_obs[tasks]
-            d.terminated[tasks, row] = step.terminated[tasks]
-            d.steps[tasks, row] = j + 1
+            task, row = env // streams, (c + env % streams - streams * j) % cap
+            d.reward[task, row] += np.float32(gamma**j) * step.reward[env]
+            d.next_obs[task, row] = step.next_obs[env]
+            d.terminated[task, row] = step.terminated[env]
+            d.steps[task, row] = j + 1
         opened = np.where(np.asarray(ended, bool), 0, np.minimum(opened + 1, n_step - 1))
-    return ReplayBuffers(d, min(buffers.size + 1, cap), (c + 1) % cap, opened)
+    return ReplayBuffers(d, min(buffers.size + streams, cap), (c + streams) % cap, opened)
 
 
 def _indices(

@@ -150,7 +150,7 @@ def run_replay(config: TrainConfig, paths: RunPaths, state: RunState, labels: li
                     save_state(paths, state)  # the checkpoint holds the rows before they go out
                     for writer in writers:
                         writer.write(rows, share_rows, state)
-                elif state.agent_step % 100 == 0:
+                elif state.agent_step % 100 < state.streams:
                     bar.update(state.agent_step, None)
         finally:
             for writer in writers:

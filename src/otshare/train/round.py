@@ -3,8 +3,9 @@
 A round (``n_step_interact = n_step_update_self = n_step_update_share = 1``, as the thesis's
 "update every env step") reads top to bottom in :func:`play_round`:
 
-1. **act and store**: every agent acts in its own environment; the transitions go into its own
-   replay buffer (:func:`act_and_store`);
+1. **act and store**: every agent acts in its own environment (in each of its ``num_envs``
+   environments, in one batch); the transitions go into its own replay buffer
+   (:func:`act_and_store`);
 2. **self update**: every agent updates on a batch of its own buffer, weight 1;
 3. **rule**: for every agent (the *receiver*) and its partner task(s), the sharing rule weighs a
    batch of the partner's buffer (the *shared* batch) from the receiver's *own* batch of step 2,
@@ -15,7 +16,8 @@ A round (``n_step_interact = n_step_update_self = n_step_update_share = 1``, as 
 5. **share update**: every receiver updates on the shared batch with the rule's weights;
 6. **window**: the self updates' metrics and the rule's decisions are added to the logging window.
 
-Steps 2-5 are :func:`update_round`. All agents' states are stacked along a leading task axis and
+Steps 2-5 are :func:`update_round`; a round makes as many of them as are due
+(:func:`otshare.agents.config.updates_due`: the replay ratio ``gradient_steps / update_frequency`` per env step). All agents' states are stacked along a leading task axis and
 updated by one jitted, ``vmap``-ed call; the batches are sampled on host from NumPy buffers and
 the rule runs there too (on CPU that is where the sliced distance is fastest, see
 ``otshare.ot.kernels``). Where a second CPU or an accelerator is free, a measuring rule's round
@@ -35,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from otshare.agents.config import updates_due
 from otshare.sharing.labels import Relabel, label_shared, record_info
 from otshare.sharing.rules import RuleInputs, SharingRule
 from otshare.train.buffer import Transitions, add, sample, sample_field
@@ -164,13 +167,13 @@ class RoundContext:
 
 
 def play_round(state, ctx: RoundContext) -> None:
-    """One round (module docstring): act and store; then, once learning has started and on
-    update steps, the self, rule, label and share stages; the window's sums."""
+    """One round (module docstring): act and store; then, once learning has started, the self,
+    rule, label and share stages of every update due (``updates_due``); the window's sums."""
+    before = state.agent_step
     act_and_store(state, ctx)
-    hp = ctx.hp
-    if state.agent_step >= hp.learning_starts and state.agent_step % hp.update_frequency == 0:
+    for _ in range(updates_due(ctx.hp, before, state.agent_step)):
         state.window.add_metrics(update_round(state, ctx))
-    state.window.steps += 1
+    state.window.steps += state.agent_step - before
 
 
 def to_batch(learner: ModuleType, t: Transitions, gamma: float | None = None):
@@ -181,41 +184,46 @@ def to_batch(learner: ModuleType, t: Transitions, gamma: float | None = None):
 
 
 def act_and_store(state, ctx: RoundContext) -> None:
-    """Step 1 of a round: every agent acts once in its own env; the transitions are stored."""
-    n, relabel = len(state.envs), ctx.relabel
+    """Step 1 of a round: every env of every agent steps once (``state.streams`` per task; the
+    agent acts on them in one batch); the transitions are stored in the task's buffer."""
+    m, streams, relabel = len(state.envs), state.streams, ctx.relabel
     if state.agent_step < ctx.hp.learning_starts:
-        actions = state.rng.integers(0, ctx.n_actions, size=n)
+        actions = state.rng.integers(0, ctx.n_actions, size=m)
     else:
-        acts, state.key = ctx.steps.act_all(state.learners, state.obs, state.key, ctx.sampled)
-        actions = np.asarray(acts)
+        obs = state.obs if streams == 1 else state.obs.reshape(
+            (m // streams, streams) + state.obs.shape[1:])
+        acts, state.key = ctx.steps.act_all(state.learners, obs, state.key, ctx.sampled)
+        actions = np.asarray(acts).reshape(m)
     next_obs = np.empty_like(state.obs)  # stored: the true successor (terminal obs too)
     current = np.empty_like(state.obs)  # acted on next: the reset obs after an episode end
-    reward = np.zeros(n, np.float32)
-    terminated = np.zeros(n, np.float32)
+    reward = np.zeros(m, np.float32)
+    terminated = np.zeros(m, np.float32)
     new_pos = np.empty_like(state.pos)
-    info_rec = np.zeros((n, state.buffers.data.info.shape[-1]), np.float32)
-    ended = np.zeros(n, bool)
-    for i, env in enumerate(state.envs):
-        o, r, term, trunc, info = env.step(int(actions[i]))
-        next_obs[i], current[i], reward[i], terminated[i] = o, o, r, float(term)
-        ended[i] = term or trunc
+    info_rec = np.zeros((m, state.buffers.data.info.shape[-1]), np.float32)
+    ended = np.zeros(m, bool)
+    for k, env in enumerate(state.envs):
+        o, r, term, trunc, info = env.step(int(actions[k]))
+        next_obs[k], current[k], reward[k], terminated[k] = o, o, r, float(term)
+        ended[k] = term or trunc
         if relabel is not None:  # the step's own info, before a reset replaces it
-            info_rec[i] = record_info(info, relabel)
-        state.ep_return[i] += r
+            info_rec[k] = record_info(info, relabel)
+        state.ep_return[k] += r
         if term or trunc:
-            state.window.episode_returns[i].append(float(state.ep_return[i]))
-            state.window.episode_successes[i].append(episode_success(env, term, float(r), info))
-            state.ep_return[i] = 0.0
-            current[i], info = env.reset()
-        new_pos[i] = agent_position(info)
+            task = k // streams
+            state.window.episode_returns[task].append(float(state.ep_return[k]))
+            state.window.episode_successes[task].append(episode_success(env, term, float(r),
+                                                                        info))
+            state.ep_return[k] = 0.0
+            current[k], info = env.reset()
+        new_pos[k] = agent_position(info)
     state.buffers = add(
         state.buffers,
         Transitions(state.obs, actions.astype(np.int32), reward, next_obs, terminated,
                     state.pos, info_rec),
-        ended, ctx.hp.n_step, ctx.hp.gamma,
+        ended, ctx.hp.n_step, ctx.hp.gamma, streams,
     )
     state.obs, state.pos = current, new_pos
-    state.agent_step += 1
+    state.agent_step += streams
 
 
 def update_round(state, ctx: RoundContext) -> dict:
@@ -227,7 +235,7 @@ def update_round(state, ctx: RoundContext) -> dict:
     self update (``q_values``) or its features can be computed while XLA works
     (:func:`overlap_rule`), the self update first and the share updates in a second call.
     """
-    n, hp, steps = len(state.envs), ctx.hp, ctx.steps
+    n, hp, steps = state.n_tasks, ctx.hp, ctx.steps
     tasks = np.arange(n)
     partners = other_tasks(n, ctx.share_with, state.rng)
     k = partners.shape[0]
@@ -275,7 +283,7 @@ def rule_inputs(state, ctx: RoundContext, own: Transitions, shared: Transitions,
     """What the rule declared it needs, for all ``k * n`` (receiver, other) pairs: features of
     the receiver's own batch, of a second own batch and of the shared batch; the receiver's
     Q-values (after its self update) on its own and on the shared batch; the task groups."""
-    n, hp, needs = len(state.envs), ctx.hp, ctx.rule.needs
+    n, hp, needs = state.n_tasks, ctx.hp, ctx.rule.needs
     tasks = np.arange(n)
     f_own = f_own_second = f_shared = np.zeros((k * n, 0, 0), np.float32)
     if "features" in needs:

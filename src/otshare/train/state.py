@@ -40,6 +40,28 @@ class RunState:
     rows: list
     share_rows: list
     elapsed: float
+    streams: int = 1
+    """Training envs per task (the learner's ``num_envs``): ``envs``, ``obs``, ``pos`` and
+    ``ep_return`` hold ``n_tasks * streams`` entries, those of task ``t`` at ``t * streams``
+    onwards; checkpoints written before this field existed hold one env per task."""
+
+    @property
+    def n_tasks(self) -> int:
+        return len(self.envs) // self.streams
+
+
+def make_envs(config, streams: int, seed_of) -> tuple[list, np.ndarray, np.ndarray]:
+    """The training envs of every task (``streams`` each, task-major), each reset with
+    ``seed_of(task, env)``: (envs, observations, agent positions)."""
+    envs, obs, pos = [], [], []
+    for i, spec in enumerate(config.task_specs):
+        for e in range(streams):
+            env = make_task_env(spec)
+            o, info = env.reset(seed=seed_of(i, e))
+            envs.append(env)
+            obs.append(o)
+            pos.append(agent_position(info))
+    return envs, np.stack(obs), np.stack(pos)
 
 
 def init_state(config, relabel: Relabel | None) -> tuple[RunState, list[str]]:
@@ -49,22 +71,19 @@ def init_state(config, relabel: Relabel | None) -> tuple[RunState, list[str]]:
     module, hp = learner.load(), learner.hyper(config)
     specs = config.task_specs
     labels = [s.label for s in specs]
-    envs = [make_task_env(s) for s in specs]
-    obs_space, act_space = check_spaces(envs, labels)
+    streams = hp.num_envs
+    envs, obs, pos = make_envs(config, streams, lambda i, e: env_seed(config.seed, i, e))
+    for k, env in enumerate(envs):
+        env.action_space.seed(env_seed(config.seed, k // streams, k % streams))
+    obs_space, act_space = check_spaces(envs[::streams], labels)
     spec = spec_from_spaces(obs_space, act_space)
-    n = len(envs)
+    n = len(labels)
     rng = np.random.default_rng(config.seed)
     key = jax.random.PRNGKey(config.seed)
     key, *init_keys = jax.random.split(key, n + 1)
     learners = stack([module.init(k, spec, hp) for k in init_keys])
     buffers = init_buffers(n, hp.buffer_size, obs_space.shape, obs_space.dtype,
-                           info_width=relabel.width if relabel else 0)
-    obs, pos = [], []
-    for i, env in enumerate(envs):
-        o, info = env.reset(seed=env_seed(config.seed, i))
-        env.action_space.seed(env_seed(config.seed, i))
-        obs.append(o)
-        pos.append(agent_position(info))
+                           info_width=relabel.width if relabel else 0, streams=streams)
     state = RunState(
         agent_step=0,
         learners=learners,
@@ -72,13 +91,14 @@ def init_state(config, relabel: Relabel | None) -> tuple[RunState, list[str]]:
         rng=rng,
         key=key,
         envs=envs,
-        obs=np.stack(obs),
-        pos=np.stack(pos),
-        ep_return=np.zeros(n),
+        obs=obs,
+        pos=pos,
+        ep_return=np.zeros(n * streams),
         window=new_window(n),
         rows=[],
         share_rows=[],
         elapsed=0.0,
+        streams=streams,
     )
     return state, labels
 
@@ -99,10 +119,9 @@ def load_state(paths: run_dir.RunPaths, config) -> RunState:
     payload["key"] = jnp.asarray(payload["key"])
     state = RunState(**payload)
     if state.envs is None:  # not picklable when saved: fresh envs, reset with a derived seed
-        state.envs = [make_task_env(s) for s in config.task_specs]
-        for i, env in enumerate(state.envs):
-            o, info = env.reset(seed=restart_seed(config.seed, i, state.agent_step))
-            state.obs[i], state.pos[i] = o, agent_position(info)
+        state.envs, state.obs, state.pos = make_envs(
+            config, state.streams,
+            lambda i, e: restart_seed(config.seed, i, state.agent_step, e))
         state.ep_return[:] = 0
-    state.window = new_window(len(state.envs))
+    state.window = new_window(state.n_tasks)
     return state

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
+from otshare.agents.config import updates_due
 from otshare.experiments.report.common import Run, _f
 from otshare.train.run_dir import read_done
 
@@ -37,28 +39,18 @@ class RunCost:
     run_s: float
 
 
-def _self_updates(lo: int, hi: int, learning_starts: int, every: int) -> int:
-    """Self-update rounds in agent steps ``lo+1 .. hi``: the steps ``s >= learning_starts`` with
-    ``s % every == 0`` (:func:`otshare.train.round.play_round`).
-
-    >>> _self_updates(0, 40, 20, 1), _self_updates(40, 80, 20, 4), _self_updates(0, 10, 20, 1)
-    (21, 10, 0)
-    """
-    first = max(lo + 1, learning_starts)
-    if hi < first:
-        return 0
-    return hi // every - (first - 1) // every
-
-
 def run_cost(run: Run) -> RunCost:
     """The cost of ``run`` (:class:`RunCost`) from its ``metrics.csv`` (each window's end
     ``agent_step`` and cumulative training ``wall_time_s``), ``sharing.csv`` (each window's share
-    ``updates`` per pair), its config (``learning_starts`` and ``update_frequency`` of the
-    learner's hyper-parameters, ``config[config["algo"]]``) and ``done.json``."""
+    ``updates`` per pair), its config (the replay settings of the learner's hyper-parameters,
+    ``config[config["algo"]]``, counted by :func:`otshare.agents.config.updates_due`) and
+    ``done.json``."""
     cfg = run.config
     n = max(len(run.tasks), 1)
     hp = cfg.get(cfg.get("algo", "sac"), {}) or {}
-    starts, every = int(hp.get("learning_starts", 0)), max(int(hp.get("update_frequency", 1)), 1)
+    replay = SimpleNamespace(learning_starts=int(hp.get("learning_starts", 0)),
+                             update_frequency=max(int(hp.get("update_frequency", 1)), 1),
+                             gradient_steps=int(hp.get("gradient_steps", 1)))
     wall: dict[int, float] = {}
     for row in run.metrics:
         step, t = _f(row.get("agent_step")), _f(row.get("wall_time_s"))
@@ -71,7 +63,7 @@ def run_cost(run: Run) -> RunCost:
             if not (math.isnan(step) or math.isnan(k)):
                 share[int(step)] = share.get(int(step), 0.0) + k
     steps = sorted(wall)
-    updates = [n * _self_updates(lo, hi, starts, every) + share.get(hi, 0.0)
+    updates = [n * updates_due(replay, lo, hi) + share.get(hi, 0.0)
                for lo, hi in zip([0] + steps[:-1], steps)]
     first = next((k for k, u in enumerate(updates) if u > 0), None)
     rate = warmup = math.nan
