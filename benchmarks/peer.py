@@ -7,7 +7,12 @@ Run from the repository root (SB3 is an optional extra: ``pip install -e '.[peer
     .venv/bin/python benchmarks/peer.py --tasks MiniGrid-DoorKey-5x5-v0 --learners ours:dqn \
         sb3-ppo sb3-dqn --out benchmarks/results/peer_heldout.json   # tasks not tuned on
 
-It prints one table and writes ``benchmarks/results/peer.json``.
+It prints one table and writes ``benchmarks/results/peer.json``. Every finished (learner, task,
+seed) run is kept in ``--cache`` (default ``benchmarks/results/peer_runs/``, one JSON each, keyed
+by learner, task, seed, steps, evaluation and the learner's settings): a killed benchmark loses
+only the run in progress, and learners can be run in separate processes (``--learners sb3-ppo
+sb3-dqn`` in one, ``--learners ours:...`` in another) and then assembled by one call with every
+learner, which trains nothing that is cached.
 
 Every (learner, task, seed) trains that task alone for ``--steps`` environment steps and is
 evaluated every ``--eval-every`` steps on ``--episodes`` episodes of fresh environments reset with
@@ -32,6 +37,8 @@ final-return difference above -0.02), and the moonshot thresholds.
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import sys
 import tempfile
 import time
@@ -96,7 +103,10 @@ def run_ours(setting: str, task: str, seed: int, steps: int, every: int, episode
 
 def run_sb3(algo: str, task: str, seed: int, steps: int, every: int, episodes: int,
             greedy: bool) -> list[float]:
+    import torch
     from stable_baselines3 import DQN, PPO
+
+    torch.set_num_threads(1)  # one core per run, as a sweep worker (wall times comparable)
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -126,6 +136,45 @@ def run_sb3(algo: str, task: str, seed: int, steps: int, every: int, episodes: i
                     exploration_fraction=0.3, **kwargs)
     model.learn(total_timesteps=steps, callback=Evaluate())
     return curve
+
+
+def cache_key(learner: str, task: str, seed: int, steps: int, every: int, episodes: int,
+              greedy: bool) -> str:
+    """The file name of a run in the cache: readable fields and a hash of everything that makes
+    the run (for ``ours:SETTING``, the setting's full hyper-parameters, so a changed setting is
+    trained anew)."""
+    detail = [learner, task, seed, steps, every, episodes, greedy]
+    if learner.startswith("ours:"):
+        from otshare.agents.settings import learner_setting
+
+        setting = learner_setting(learner.split(":", 1)[1])
+        detail.append(repr(setting))
+    digest = hashlib.sha256(repr(detail).encode()).hexdigest()[:10]
+    return f"{learner.replace(':', '-')}_{task}_s{seed}_{steps}_{digest}.json"
+
+
+def run_cached(cache: Path, learner: str, task: str, seed: int, steps: int, every: int,
+               episodes: int, greedy: bool) -> tuple[list[float], float]:
+    """(curve, wall seconds) of one run, from ``cache`` or trained now and then cached."""
+    path = cache / cache_key(learner, task, seed, steps, every, episodes, greedy)
+    if path.exists():
+        record = json.loads(path.read_text())
+        return record["curve"], record["wall_s"]
+    t0 = time.perf_counter()
+    if learner.startswith("ours:"):
+        curve = run_ours(learner.split(":", 1)[1], task, seed, steps, every, episodes, greedy)
+    elif learner in ("sb3-ppo", "sb3-dqn"):
+        curve = run_sb3(learner[4:], task, seed, steps, every, episodes, greedy)
+    else:
+        raise SystemExit(f"peer.py: unknown learner {learner!r}; give ours:SETTING, sb3-ppo or "
+                         "sb3-dqn")
+    wall = time.perf_counter() - t0
+    cache.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"learner": learner, "task": task, "seed": seed, "steps": steps,
+                               "curve": curve, "wall_s": wall}) + "\n")
+    tmp.replace(path)
+    return curve, wall
 
 
 def _ci(per_seed: np.ndarray) -> dict:
@@ -160,6 +209,8 @@ def main() -> None:
     parser.add_argument("--sampled", action="store_true", help="sampled, not greedy, actions")
     parser.add_argument("--quick", action="store_true", help="1 seed, 20k steps")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/peer.json"))
+    parser.add_argument("--cache", type=Path, default=Path("benchmarks/results/peer_runs"),
+                        help="folder of finished runs (reused; see the module docstring)")
     args = parser.parse_args()
     if args.quick:
         args.seeds, args.steps = 1, 20_000
@@ -170,17 +221,9 @@ def main() -> None:
         for learner in args.learners:
             curves, walls = [], []
             for seed in range(args.seeds):
-                t0 = time.perf_counter()
-                if learner.startswith("ours:"):
-                    curve = run_ours(learner.split(":", 1)[1], task, seed, args.steps, every,
-                                     args.episodes, greedy)
-                elif learner in ("sb3-ppo", "sb3-dqn"):
-                    curve = run_sb3(learner[4:], task, seed, args.steps, every, args.episodes,
-                                    greedy)
-                else:
-                    raise SystemExit(f"peer.py: unknown learner {learner!r}; give ours:SETTING, "
-                                     "sb3-ppo or sb3-dqn")
-                walls.append(time.perf_counter() - t0)
+                curve, wall = run_cached(args.cache, learner, task, seed, args.steps, every,
+                                         args.episodes, greedy)
+                walls.append(wall)
                 curves.append(curve)
                 print(f"{task} {learner} seed {seed}: final {curve[-1]:.3f} "
                       f"({walls[-1]:.0f} s)", flush=True)
