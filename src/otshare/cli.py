@@ -19,7 +19,7 @@ import tyro
 
 from otshare import __version__, checks
 from otshare.agents.registry import LEARNERS
-from otshare.config import TrainConfig
+from otshare.config import TrainConfig, whole_rounds
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,7 +86,7 @@ class Train:
     preset: Optional[str] = None
     """Named preset giving the defaults: corner-ppo, left-right, multicolor-2, multicolor-4, multicolor-6, tiny."""
     learner: Optional[str] = None
-    """Named learner setting giving the learner and its defaults: thesis (SAC, Table 4.5), minigrid-nstep (SAC for stock MiniGrid tasks) or dqn (docs/agents.md)."""
+    """Named learner setting giving the learner and its defaults: thesis (SAC, Table 4.5), minigrid-dqn (DQN for stock MiniGrid tasks), minigrid-nstep (SAC for them, before) or dqn (docs/agents.md)."""
     config_file: Optional[Path] = None
     """A config.json (e.g. an earlier run's) giving the defaults; flags override it."""
     resume: Optional[Path] = None
@@ -297,7 +297,7 @@ class Compare:
     seeds: int = 3
     """Seeds per rule (0 .. N-1)."""
     learner: Optional[str] = None
-    """Named learner setting (the learner and its defaults): thesis, minigrid-nstep or dqn (a suite brings its own)."""
+    """Named learner setting (the learner and its defaults): thesis, minigrid-dqn, minigrid-nstep or dqn (a suite brings its own)."""
     out: Optional[Path] = None
     """Comparison directory (default runs/compare-<suite>-<date>-<time>)."""
     quick: bool = False
@@ -325,8 +325,10 @@ def run_compare(args: Compare, default: TrainConfig) -> None:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
     if args.quick:
         steps, seeds = quick_sizes(config.total_steps, len(config.tasks), seeds)
-        config = dc.replace(config, total_steps=steps,
-                            eval_every=max(1, min(config.eval_every, steps // len(config.tasks) // 10)))
+        n = len(config.tasks)
+        per_task, every = whole_rounds(steps // n, max(1, min(config.eval_every, steps // n // 10)),
+                                       config.num_envs)
+        config = dc.replace(config, total_steps=per_task * n, eval_every=every)
     _warn([w for w in config.warnings() if not w.startswith("one task")])
     name = args.suite or "tasks"
     out = args.out or Path("runs") / f"compare-{name}-{time.strftime('%Y%m%d-%H%M%S')}"

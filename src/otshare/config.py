@@ -245,6 +245,27 @@ class TrainConfig:
         """Environment steps of each agent (round-robin split of ``total_steps``)."""
         return self.total_steps // len(self.tasks)
 
+    @property
+    def num_envs(self) -> int:
+        """Training envs per task: the replay learner's ``num_envs`` (1 for a rollout learner)."""
+        learner = LEARNERS[self.algo]
+        return getattr(learner.hyper(self), "num_envs", 1) if learner.shares else 1
+
+
+def whole_rounds(steps_per_task: int, eval_every: int, num_envs: int) -> tuple[int, int]:
+    """``steps_per_task`` and ``eval_every`` rounded down to multiples of ``num_envs`` (at least
+    one round), as a round steps every env of each task once. For budgets a program derives (a
+    suite's, compare's ``--quick``); a user's own numbers are checked instead, with an error
+    naming them.
+
+    >>> whole_rounds(25_000, 2_500, 8)
+    (25000, 2496)
+    >>> whole_rounds(1_000, 5, 1)
+    (1000, 5)
+    """
+    return (max(num_envs, steps_per_task // num_envs * num_envs),
+            max(num_envs, eval_every // num_envs * num_envs))
+
 
 def config_to_dict(config: TrainConfig) -> dict:
     return dataclasses.asdict(config)

@@ -14,6 +14,9 @@ def test_applying_a_setting_sets_the_learner_and_its_hyper_parameters():
     assert dqn.sac == base.sac  # the other learners' fields untouched
     nstep = LEARNER_SETTINGS["minigrid-nstep"].apply(base)
     assert nstep.algo == "sac" and nstep.sac.n_step == 5 and nstep.sac.learning_starts == 5000
+    stock = LEARNER_SETTINGS["minigrid-dqn"].apply(base)
+    assert stock.algo == "dqn" and stock.dqn.encoder == "conv" and stock.dqn.num_envs == 8
+    assert stock.num_envs == 8 and base.num_envs == 1
 
 
 def test_a_setting_of_a_learner_that_trains_alone_shares_nothing():

@@ -26,3 +26,25 @@ def test_every_suite_declares_valid_groups(name):
     ids = TrainConfig(tasks=suite.tasks, groups=suite.groups).group_ids
     assert len(ids) == len(suite.tasks)
     assert suite.train_config().total_steps == suite.steps_per_task * len(suite.tasks)
+
+
+def test_the_stock_minigrid_suites_train_with_minigrid_dqn_in_whole_rounds():
+    from otshare.agents.settings import LEARNER_SETTINGS
+
+    for name in ("mt3", "mt5"):
+        suite = get_suite(name)
+        config = suite.train_config()
+        assert suite.learner == "minigrid-dqn"
+        assert config.algo == "dqn" and config.dqn == LEARNER_SETTINGS["minigrid-dqn"].hp
+        assert config.agent_steps == 200_000 and config.eval_every == 10_000
+        # a derived budget that is not whole rounds of 8 envs is rounded down, not refused
+        small = suite.train_config(25_000, eval_points=10)
+        assert small.eval_every == 2_496 and small.agent_steps == 25_000
+
+
+def test_the_beyond_experiment_keeps_mt3_as_its_plan_fixed_it():
+    from otshare.experiments.beyond import suite_config
+
+    config = suite_config("mt3")
+    assert config.algo == "sac" and config.sac.n_step == 5  # minigrid-nstep, as run on 12-15
+    assert config.agent_steps == 40_000

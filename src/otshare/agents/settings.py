@@ -6,8 +6,12 @@ name                what
 ==================  ==========================================================================
 ``thesis``          thesis Table 4.5 (one-step targets, 10k buffer, 400 random steps); every
                     thesis experiment uses it
-``minigrid-nstep``  for MiniGrid's stock tasks (lava, doors, memory): 5-step returns, a 100k
-                    buffer and 5000 uniformly random steps before learning; the rest as Table 4.5
+``minigrid-dqn``    for MiniGrid's stock tasks (the ``mt3``/``mt5`` suites): double/dueling
+                    3-step DQN on MOORE's small CNN, 8 envs per task, an update every 4th env
+                    step, 5000 random steps, epsilon over 15k updates (60k steps per task)
+``minigrid-nstep``  SAC for MiniGrid's stock tasks before ``minigrid-dqn``: 5-step returns, a
+                    100k buffer and 5000 uniformly random steps before learning; the rest as
+                    Table 4.5
 ``dqn``             double/dueling 3-step DQN at :class:`~otshare.agents.config.DQNConfig`'s
                     defaults (SB3's DQN where it has one; not tuned here yet, docs/agents.md)
 ==================  ==========================================================================
@@ -56,6 +60,9 @@ LEARNER_SETTINGS: dict[str, LearnerSetting] = {
     "minigrid-nstep": LearnerSetting(
         "sac", SACConfig(n_step=5, buffer_size=100_000, learning_starts=5_000)),
     "dqn": LearnerSetting("dqn", DQNConfig()),
+    "minigrid-dqn": LearnerSetting("dqn", DQNConfig(
+        encoder="conv", num_envs=8, update_frequency=4, learning_starts=5_000,
+        exploration_updates=15_000)),
 }
 """Every named learner setting (``--learner``)."""
 

@@ -43,10 +43,16 @@ class BeyondSuite:
     suite: str
     arms: str
     seeds: int = 5
+    learner: str | None = None
+    """The learner setting, where it is not the suite's own (None: the suite's)."""
+    steps_per_task: int | None = None
+    """The budget, where it is not the suite's own (None: the suite's)."""
 
 
 PLAN: tuple[BeyondSuite, ...] = (
-    BeyondSuite("mt3", "none,full,ot,cds"),
+    # fixed before its runs (docs/beyond.md): MT3 at 40k with minigrid-nstep, the suite's then;
+    # the suite has since moved to minigrid-dqn at 200k (docs/results/mt3-*)
+    BeyondSuite("mt3", "none,full,ot,cds", learner="minigrid-nstep", steps_per_task=40_000),
     BeyondSuite("families", "none,full,ot,cds,oracle"),
     BeyondSuite("conflict", "none,full,ot,cds,full+relabel,ot+relabel,full+zero"),
 )
@@ -56,12 +62,18 @@ EVAL_EPISODES, QUICK_EVAL_EPISODES = 10, 5
 
 
 def suite_config(name: str, quick: bool = False):
-    """The base :class:`~otshare.config.TrainConfig` of a suite in this experiment (full: the
-    suite's own defaults, :meth:`~otshare.experiments.suites.Suite.train_config`)."""
+    """The base :class:`~otshare.config.TrainConfig` of a suite in this experiment: the suite's
+    own defaults (:meth:`~otshare.experiments.suites.Suite.train_config`) with the plan's
+    learner and budget where :data:`PLAN` fixes them."""
     from otshare.agents.settings import learner_setting
     from otshare.experiments.suites import get_suite
 
     entry = get_suite(name)
+    plan = next((p for p in PLAN if p.suite == name), None)
+    if plan is not None:
+        entry = dataclasses.replace(
+            entry, learner=plan.learner or entry.learner,
+            steps_per_task=plan.steps_per_task or entry.steps_per_task)
     per_task = entry.steps_per_task
     if quick:
         warmup = learner_setting(entry.learner).hp.learning_starts

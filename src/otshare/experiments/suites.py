@@ -68,25 +68,27 @@ class Suite:
         ``eval_points`` times per run on ``eval_episodes`` episodes. With the defaults these are
         the defaults of ``otshare compare --suite NAME``."""
         from otshare.agents.settings import learner_setting
-        from otshare.config import TrainConfig
+        from otshare.config import TrainConfig, whole_rounds
 
         per_task = self.steps_per_task if steps_per_task is None else steps_per_task
         setting = learner_setting(self.learner)
+        per_task, every = whole_rounds(per_task, max(1, per_task // eval_points),
+                                       getattr(setting.hp, "num_envs", 1))
         return setting.apply(TrainConfig(
             tasks=self.tasks, groups=self.groups, total_steps=per_task * len(self.tasks),
-            eval_every=max(1, per_task // eval_points), eval_episodes=eval_episodes))
+            eval_every=every, eval_episodes=eval_episodes))
 
 
 _MT3 = ("MiniGrid-LavaGapS7-v0", "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-MemoryS11-v0")
 _MC = "OTShare/MultiColorRoom-v0"
 
 SUITES: dict[str, Suite] = {s.name: s for s in (
-    Suite("mt3", _MT3, (), "minigrid-nstep", 40_000,
+    Suite("mt3", _MT3, (), "minigrid-dqn", 200_000,
           "MOORE's MT3: lava gap, red-blue doors, memory (stock MiniGrid, 7 actions)",
           "Hendawy et al., ICLR 2024; github.com/AhmedMagdyHendawy/MOORE run_minigrid_ppo_mt.py"),
     Suite("mt5", ("MiniGrid-DoorKey-6x6-v0", "MiniGrid-LavaGapS7-v0",
                   "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-DistShift1-v0",
-                  "MiniGrid-MemoryS11-v0"), (), "minigrid-nstep", 40_000,
+                  "MiniGrid-MemoryS11-v0"), (), "minigrid-dqn", 200_000,
           "MOORE's MT5: MT3 plus door-key and distributional shift (stock MiniGrid, 7 actions)",
           "Hendawy et al., ICLR 2024; github.com/AhmedMagdyHendawy/MOORE run_minigrid_ppo_mt.py"),
     Suite("families", ("OTShare/EmptyRoom-TopLeft-v0", "OTShare/EmptyRoom-TopLeft-v0:size=8",
