@@ -29,9 +29,10 @@ over 30% of the run, SB3's other defaults), the settings of issue 17's measureme
 
 Reported per (learner, task): the final return (mean of the last 20% of evaluations) and the
 AUC (mean over every evaluation), each the mean over seeds with a 95% bootstrap CI
-(``otshare.experiments.aggregate.bootstrap_ci``), and the wall time per run. The JSON records the
+(``otshare.experiments.aggregate.bootstrap_ci``), the wall time per run, and the seeds whose
+curve falls by more than 0.3 after first reaching 0.9 (:func:`fall_after`). The JSON records the
 targets of issue 17: per task, the best of ours against the better SB3 learner (the CI of the
-final-return difference above -0.02), and the moonshot thresholds.
+final-return difference above -0.02), the stability of ours, and the moonshot thresholds.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ TASKS = ("MiniGrid-LavaGapS7-v0", "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-Memo
 LEARNERS = ("ours:dqn", "sb3-ppo", "sb3-dqn")
 MOONSHOT = {"MiniGrid-LavaGapS7-v0": 0.8, "MiniGrid-RedBlueDoors-6x6-v0": 0.5}
 FINAL_FRAC = 0.2
+STABLE_LEVEL, STABLE_FALL = 0.9, 0.3
 
 
 def _flat_env(task: str):
@@ -188,14 +190,30 @@ def _ci(per_seed: np.ndarray) -> dict:
     return dict(agg.bootstrap_ci(per_seed[:, None], agg.mean, 2000).__dict__)
 
 
+def fall_after(curve: list[float], level: float = STABLE_LEVEL) -> float:
+    """How far a curve falls below its value at its first evaluation at or above ``level``
+    (0 if it never gets there): issue 17's stability measure, as ``scripts/stability.py``.
+
+    >>> round(fall_after([0.2, 0.95, 0.4, 0.97]), 2), fall_after([0.5, 0.6])
+    (0.55, 0.0)
+    """
+    for k, v in enumerate(curve):
+        if v >= level:
+            return float(v - min(curve[k:]))
+    return 0.0
+
+
 def summary(curves: list[list[float]]) -> dict:
-    """Final return (last 20% of evaluations) and AUC (every evaluation) over seeds."""
+    """Final return (last 20% of evaluations) and AUC (every evaluation) over seeds, and the
+    seeds whose curve falls by more than ``STABLE_FALL`` after first reaching ``STABLE_LEVEL``."""
     n = min(len(c) for c in curves)
     arr = np.array([c[:n] for c in curves], np.float64)
     last = max(1, int(round(FINAL_FRAC * n)))
     final, auc = arr[:, -last:].mean(1), arr.mean(1)
+    falls = [fall_after(list(c)) for c in arr]
     return {"final": _ci(final), "auc": _ci(auc), "final_per_seed": final.tolist(),
-            "auc_per_seed": auc.tolist(), "evaluations": n}
+            "auc_per_seed": auc.tolist(), "evaluations": n, "falls": falls,
+            "unstable_seeds": sum(f > STABLE_FALL for f in falls)}
 
 
 def main() -> None:
@@ -240,19 +258,24 @@ def main() -> None:
             targets.append({"name": f"{task}: {best} final - {peer} final (CI low)",
                             "value": low, "target": -0.02,
                             "met": None if low is None else low > -0.02})
+        for k in ours:
+            targets.append({"name": f"{task}: {k} seeds falling > {STABLE_FALL} after "
+                                    f"{STABLE_LEVEL}", "value": by[k]["unstable_seeds"],
+                            "target": 0, "met": by[k]["unstable_seeds"] == 0})
         if task in MOONSHOT and ours:
             value = max(by[k]["final"]["estimate"] for k in ours)
             targets.append({"name": f"{task}: moonshot final return", "value": value,
                             "target": MOONSHOT[task], "met": value >= MOONSHOT[task]})
-    print(f"\n{'task':32s} {'learner':12s} {'final [95% CI]':26s} {'AUC [95% CI]':26s} s/run")
+    print(f"\n{'task':32s} {'learner':18s} {'final [95% CI]':26s} {'AUC [95% CI]':26s} s/run "
+          f"falls>{STABLE_FALL}")
     for task, by in results.items():
         for learner, r in by.items():
             def fmt(c):
                 if c["low"] is None:
                     return f"{c['estimate']:.3f} [CI not computed]"
                 return f"{c['estimate']:.3f} [{c['low']:.3f}, {c['high']:.3f}]"
-            print(f"{task:32s} {learner:12s} {fmt(r['final']):26s} {fmt(r['auc']):26s} "
-                  f"{np.mean(r['wall_s']):.0f}")
+            print(f"{task:32s} {learner:18s} {fmt(r['final']):26s} {fmt(r['auc']):26s} "
+                  f"{np.mean(r['wall_s']):5.0f} {r['unstable_seeds']}/{len(r['wall_s'])}")
     for t in targets:
         print(f"target: {t['name']}: {t['value']} (target {t['target']}, met: {t['met']})")
     write_result(args.out, {**result_header("peer", "python benchmarks/peer.py", args.quick),
