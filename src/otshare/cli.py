@@ -19,7 +19,7 @@ import tyro
 
 from otshare import __version__, checks
 from otshare.agents.registry import LEARNERS
-from otshare.config import TrainConfig, whole_rounds
+from otshare.config import TrainConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -313,10 +313,8 @@ class Compare:
 
 
 def run_compare(args: Compare, default: TrainConfig) -> None:
-    import dataclasses as dc
-
     from otshare.experiments.compare import compare
-    from otshare.experiments.comparison import parse_arms, quick_sizes
+    from otshare.experiments.comparison import parse_arms, quick_config
 
     arms = parse_arms(args.rules, args.share_rewards)
     config = _as(TrainConfig, args.config)
@@ -324,11 +322,7 @@ def run_compare(args: Compare, default: TrainConfig) -> None:
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
     if args.quick:
-        steps, seeds = quick_sizes(config.total_steps, len(config.tasks), seeds)
-        n = len(config.tasks)
-        per_task, every = whole_rounds(steps // n, max(1, min(config.eval_every, steps // n // 10)),
-                                       config.num_envs)
-        config = dc.replace(config, total_steps=per_task * n, eval_every=every)
+        config, seeds = quick_config(config, seeds)
     _warn([w for w in config.warnings() if not w.startswith("one task")])
     name = args.suite or "tasks"
     out = args.out or Path("runs") / f"compare-{name}-{time.strftime('%Y%m%d-%H%M%S')}"

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from otshare import checks
-from otshare.agents.config import DQNConfig, PPOConfig, SACConfig
+from otshare.agents.config import DQNConfig, PPOConfig, SACConfig, updates_due
 from otshare.agents.registry import LEARNERS
 from otshare.sharing import RULES, OTConfig
 from otshare.sharing.labels import REWARD_LABELS
@@ -190,10 +190,9 @@ class TrainConfig:
             raise ValueError(
                 f"{self.algo} trains each task alone and shares nothing: give --sharing none "
                 f"(or a learner that shares: {', '.join(k for k, v in LEARNERS.items() if v.shares)})")
-        # a round updates at agent steps s >= learning_starts with s % update_frequency == 0
+        # the trainer's own count of the updates a run makes (agents.config.updates_due)
         every = hp.update_frequency if learner.shares else 1
-        last_update = every * (self.agent_steps // every)
-        if learner.shares and last_update < max(hp.learning_starts, 1):
+        if learner.shares and updates_due(hp, 0, self.agent_steps) == 0:
             raise ValueError(
                 f"no update would happen: {self.algo}'s learning_starts ({hp.learning_starts} "
                 f"random steps first, then an update every {every}) is past the steps of each "

@@ -24,7 +24,7 @@ from pathlib import Path
 from otshare.experiments.runner import RunSpec
 
 __all__ = ["COMPARE_FILE", "MIN_TASKS", "OUTPUT_ONLY", "PER_RUN", "RUNS_DIR", "Arm", "arm_of", "compare_specs", "config_json",
-           "make_plan", "parse_arms", "quick_sizes", "shared_settings"]
+           "make_plan", "parse_arms", "quick_config", "quick_sizes", "shared_settings"]
 
 COMPARE_FILE = "compare.json"
 MIN_TASKS = 2
@@ -91,6 +91,18 @@ def parse_arms(rules: str | Sequence[str], labels: str | Sequence[str] = ("sourc
 def quick_sizes(total_steps: int, n_tasks: int, seeds: int) -> tuple[int, int]:
     """``--quick``: a fifth of the steps (at least 600 per task) and at most 2 seeds."""
     return max(total_steps // 5, 600 * n_tasks), min(seeds, 2)
+
+
+def quick_config(config, seeds: int):
+    """``(config, seeds)`` of ``--quick``: :func:`quick_sizes`, at least 10 evaluations per run,
+    in whole rounds of the learner's envs (:func:`otshare.config.whole_rounds`)."""
+    from otshare.config import whole_rounds
+
+    n = len(config.tasks)
+    steps, seeds = quick_sizes(config.total_steps, n, seeds)
+    per_task, every = whole_rounds(steps // n, max(1, min(config.eval_every, steps // n // 10)),
+                                   config.num_envs)
+    return dataclasses.replace(config, total_steps=per_task * n, eval_every=every), seeds
 
 
 def compare_specs(base, arms: Sequence[Arm], seeds: Sequence[int], out: Path,

@@ -17,7 +17,8 @@ A round (``n_step_interact = n_step_update_self = n_step_update_share = 1``, as 
 6. **window**: the self updates' metrics and the rule's decisions are added to the logging window.
 
 Steps 2-5 are :func:`update_round`; a round makes as many of them as are due
-(:func:`otshare.agents.config.updates_due`: the replay ratio ``gradient_steps / update_frequency`` per env step). All agents' states are stacked along a leading task axis and
+(:func:`otshare.agents.config.updates_due`: the replay ratio ``gradient_steps /
+update_frequency`` per env step). All agents' states are stacked along a leading task axis and
 updated by one jitted, ``vmap``-ed call; the batches are sampled on host from NumPy buffers and
 the rule runs there too (on CPU that is where the sliced distance is fastest, see
 ``otshare.ot.kernels``). Where a second CPU or an accelerator is free, a measuring rule's round
