@@ -48,3 +48,21 @@ def test_the_beyond_experiment_keeps_mt3_as_its_plan_fixed_it():
     config = suite_config("mt3")
     assert config.algo == "sac" and config.sac.n_step == 5  # minigrid-nstep, as run on 12-15
     assert config.agent_steps == 40_000
+
+
+def test_quick_sizes_of_a_several_env_learner_are_whole_rounds():
+    import dataclasses
+
+    from otshare.experiments.comparison import quick_config
+
+    base = dataclasses.replace(get_suite("mt3").train_config(), eval_every=2_000, total_steps=3 * 60_000)
+    config, seeds = quick_config(base, 5)
+    assert seeds == 2
+    assert config.agent_steps == 12_000 and config.eval_every == 1_200  # 12k per task, 10 points
+    assert config.agent_steps % 8 == 0 and config.eval_every % 8 == 0
+    odd, _ = quick_config(dataclasses.replace(base, total_steps=3 * 50_000), 3)
+    assert (odd.agent_steps, odd.eval_every) == (10_000, 1_000)
+    odd, _ = quick_config(dataclasses.replace(base, total_steps=3 * 52_000), 3)
+    assert (odd.agent_steps, odd.eval_every) == (10_400, 1_040)
+    odd, _ = quick_config(dataclasses.replace(base, total_steps=3 * 51_000), 3)
+    assert (odd.agent_steps, odd.eval_every) == (10_200 // 8 * 8, 1_016)
