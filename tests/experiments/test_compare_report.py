@@ -69,3 +69,44 @@ def test_per_task_auc_interval_is_over_the_seeds_of_that_task(tmp_path, write_ru
     res = json.loads((tmp_path / "compare.json").read_text())["results"]["arms"]["none"]
     assert res["final"]["estimate"] == pytest.approx(np.mean(
         [(_value(s, t, 8) + _value(s, t, 9)) / 2 for s in SEEDS for t in range(2)]))
+
+
+LEVELS = {"none": (0.5, 0.5), "full": (0.6, 0.3), "ot": (0.55, 0.5), "cds": (0.5, 0.45)}
+"""Each arm's evaluation return per task (every evaluation; seed s adds NOISE[arm] * s): full
+gains on task 0 and hurts task 1; ot gains on task 0 less and leaves task 1 as none has it; cds
+is so noisy that its task-1 interval straddles -0.02: not shown to hurt, so it protects."""
+NOISE = {"none": 0.005, "full": 0.005, "ot": 0.005, "cds": 0.1}
+
+
+def test_protection_table_names_the_hurt_task_and_the_gain_over_full(tmp_path, write_run):
+    from otshare.train.progress import short_task
+
+    (tmp_path / "compare.json").write_text(json.dumps(
+        {"kind": "compare", "suite": None, "quick": False, "tasks": list(TASKS), "groups": [],
+         "arms": list(LEVELS), "seeds": list(SEEDS), "base": {}}))
+    for rule, levels in LEVELS.items():
+        for seed in SEEDS:
+            cfg = checks.unchecked(TrainConfig, tasks=TASKS, sharing=rule, seed=seed,
+                                   total_steps=100 * len(TASKS))
+            metrics = [{"task": t, "task_index": i, "agent_step": s, "total_step": s * 2,
+                        "eval_return": levels[i] + NOISE[rule] * seed, "wall_time_s": 1.0}
+                       for s in STEPS for i, t in enumerate(TASKS)]
+            write_run(tmp_path / "runs" / f"{rule}-s{seed}", cfg, metrics, sharing=[])
+    text = build_compare_report(tmp_path).read_text()
+    res = json.loads((tmp_path / "compare.json").read_text())["results"]["protection"]
+    assert set(res) == {"full", "ot", "cds"}  # none is the baseline, not a row
+    assert res["full"]["verdict"] == f"hurts {short_task(TASKS[1], True)}"
+    assert res["ot"]["verdict"] == res["cds"]["verdict"] == "protects"
+    low, high = res["cds"]["per_task"][1]["low"], res["cds"]["per_task"][1]["high"]
+    assert low < -0.02 < high  # straddles: not wholly below, not shown above
+    assert res["ot"]["tasks_shown_not_hurt"] == 2 and res["full"]["tasks_shown_not_hurt"] == 1
+    for rule in ("full", "ot", "cds"):
+        for t, d in enumerate(res[rule]["per_task"]):
+            want = LEVELS[rule][t] - LEVELS["none"][t] + (NOISE[rule] - NOISE["none"])
+            assert d["estimate"] == pytest.approx(want, abs=1e-9)
+            assert d["low"] <= want + 1e-9 and d["high"] >= want - 1e-9
+    gain = res["ot"]["gain_over_full"]
+    assert gain["estimate"] == pytest.approx((0.55 + 0.5 - 0.6 - 0.3) / 2)
+    assert gain["low"] > 0 and res["full"]["gain_over_full"] is None
+    line = [x for x in text.splitlines() if x.startswith("| ot |") and "protects" in x]
+    assert line and "ot > full" in line[0]

@@ -56,8 +56,10 @@ from otshare.experiments.report.verdicts import (
     COMPARE_VERDICT_TEXT,
     MARGIN,
     MIN_SEEDS,
+    PROTECT_TEXT,
     compare_pair,
     not_computed,
+    protects,
 )
 from otshare.experiments.report.weights import (
     CONSTANT_WEIGHT_RULES,
@@ -159,6 +161,56 @@ def _without_band(curve: agg.Curve) -> agg.Curve:
     return dataclasses.replace(curve, low=nan, high=nan)
 
 
+def _first_arm(arms: dict[str, ArmResults], rule: str) -> ArmResults | None:
+    """The arm called ``rule``, else the first arm of that rule (any reward label), else None."""
+    if rule in arms:
+        return arms[rule]
+    return next((a for a in arms.values() if a.rule == rule), None)
+
+
+def _diff_or_point(a: np.ndarray, b: np.ndarray, enough: bool) -> agg.CI:
+    """``mean(a) - mean(b)`` with its bootstrap CI, or with NaN bounds without enough seeds."""
+    if enough:
+        return _diff(a, b)
+    return agg.CI(float(a.mean() - b.mean()), math.nan, math.nan)
+
+
+def _protection(doc: _Doc, arms: dict[str, ArmResults], tasks: Sequence[str]) -> dict:
+    """The protection table (issue 18): per rule, every task's AUC minus ``none``'s with its CI,
+    the verdict of :func:`~otshare.experiments.report.verdicts.protects`, and the rule's gain
+    over ``full`` (mean over tasks); its numbers, or {} without a ``none`` arm."""
+    base, full = _first_arm(arms, "none"), _first_arm(arms, "full")
+    if base is None:
+        return {}
+    names = [short_task(t, True) for t in tasks]
+    rows, data = [], {}
+    for a in arms.values():
+        if a is base:
+            continue
+        enough = min(a.n_seeds, base.n_seeds) >= MIN_SEEDS
+        per_task = [_diff_or_point(a.auc[:, t:t + 1], base.auc[:, t:t + 1], enough)
+                    for t in range(len(tasks))]
+        verdict, shown = protects(per_task, names) if enough else (
+            not_computed(min(a.n_seeds, base.n_seeds)), 0)
+        gain, gain_txt = None, "-"
+        if full is not None and a is not full:
+            both = min(a.n_seeds, full.n_seeds) >= MIN_SEEDS
+            gain = _diff_or_point(a.auc, full.auc, both)
+            gain_txt = (f"{_cell(gain)}: "
+                        f"{compare_pair(gain, a.name, full.name) if both else 'not computed'}")
+        rows.append([a.name] + [_cell(d) for d in per_task]
+                    + [verdict, f"{shown} of {len(tasks)}" if enough else "-", gain_txt])
+        data[a.name] = {"per_task": [d.__dict__ for d in per_task], "verdict": verdict,
+                        "tasks_shown_not_hurt": shown,
+                        "gain_over_full": None if gain is None else gain.__dict__}
+    if rows:
+        doc.table(["rule"] + [f"{i}: {n} - none" for i, n in enumerate(names)]
+                  + ["protection", "tasks shown not hurt", "AUC - full's [95% CI]"], rows,
+                  f"protection: {PROTECT_TEXT} (margin {MARGIN}); beside it the rule's mean AUC "
+                  "minus full's, with the pairwise verdict")
+    return data
+
+
 # --------------------------------------------------------------------------- figures
 def _plot_arms(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequence[str],
                title: str, prefix: str = "") -> None:
@@ -258,6 +310,7 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
         doc.table(("pair", "AUC difference [95% CI]", "verdict"), pairs,
                   f"pairwise on the AUC: {COMPARE_VERDICT_TEXT} (margin {MARGIN}); not computed "
                   f"with fewer than {MIN_SEEDS} seeds of either rule")
+    data["protection"] = _protection(doc, arms, tasks)
     weights = plot_weights(doc, root, arms, tasks, group_ids, figure_prefix)
     if weights:
         wrows = []

@@ -32,6 +32,12 @@ COMPARE_VERDICT_TEXT = (
     "inside (-margin, margin) (no difference beyond a negligible margin); else inconclusive")
 """The rule of a comparison's pairwise verdicts, in words (compare.md states it)."""
 
+PROTECT_TEXT = (
+    "per task, d = AUC(rule) - AUC(none) with its 95% CI over seeds; the rule hurts a task if the "
+    "CI lies wholly below -margin, and protects on the task set if it hurts no task; a task is "
+    "shown not hurt if its CI lies wholly above -margin")
+"""The protection verdict (issue 18), in words (compare.md states it)."""
+
 VERDICT_TEXTS: dict[str, str] = {
     "greater": "claim A > B: d = A - B with its 95% CI; reproduced if CI low > 0; not reproduced "
                "if CI high < margin (no advantage beyond a negligible margin); else inconclusive",
@@ -86,6 +92,22 @@ def compare_pair(ci: agg.CI, a: str, b: str, margin: float = MARGIN) -> str:
     if -margin < ci.low and ci.high < margin:
         return f"{a} ~ {b}"
     return "inconclusive"
+
+
+def protects(per_task: Sequence[agg.CI], tasks: Sequence[str],
+             margin: float = MARGIN) -> tuple[str, int]:
+    """The protection verdict (:data:`PROTECT_TEXT`) from the CIs of ``AUC(rule) - AUC(none)``,
+    one per task: ``"protects"`` or ``"hurts <tasks>"``, and how many tasks are shown not hurt
+    (CI low above ``-margin``).
+
+    >>> protects([agg.CI(0.0, -0.1, 0.1), agg.CI(0.1, 0.0, 0.2)], ["a", "b"])
+    ('protects', 1)
+    >>> protects([agg.CI(-0.2, -0.3, -0.1), agg.CI(0.0, -0.01, 0.01)], ["a", "b"])
+    ('hurts a', 1)
+    """
+    hurt = [t for ci, t in zip(per_task, tasks) if ci.high < -margin]
+    shown = sum(ci.low > -margin for ci in per_task)
+    return ("hurts " + ", ".join(hurt) if hurt else "protects"), shown
 
 
 def greater(ci: agg.CI, margin: float = MARGIN) -> str:
