@@ -280,8 +280,8 @@ class Compare:
     """Compare sharing rules on one task set: every rule x seed, then compare.md with CIs and verdicts.
 
     Give the tasks with --tasks (and their groups with --groups) or take a built-in --suite
-    (mt3, mt5, families, conflict, rooms; docs/compare.md), whose tasks, groups, learner and budget
-    are the defaults that flags override. Every train flag applies to all runs, except --sharing,
+    (mt3, mt5, families, conflict, rooms, swap, sizes; docs/compare.md), whose tasks, groups,
+    learner and budget are the defaults that flags override. Every train flag applies to all runs, except --sharing,
     --share-reward and --seed, which compare sets per run from --rules, --share-rewards and
     --seeds (so they are not flags of compare). Needs at least two tasks. Finished runs are
     skipped and killed ones resumed, so the same command continues a comparison.
@@ -289,9 +289,9 @@ class Compare:
 
     config: Annotated[CompareRunConfig, tyro.conf.arg(name="")]
     suite: Optional[str] = None
-    """Built-in suite: mt3, mt5 (MOORE's MiniGrid suites), families (known groups), conflict (same observations, different rewards), rooms (small, quick)."""
+    """Built-in suite: mt3, mt5 (MOORE's MiniGrid suites), families (known groups), conflict (same observations, different rewards), rooms (small, quick), swap and sizes (held out for judging rules, docs/protection.md)."""
     rules: str = "none,full,ot"
-    """Comma-separated rules (none, full, ot, cds, oracle), each optionally RULE+LABEL (e.g. ot+relabel)."""
+    """Comma-separated rules (none, full, ot, cds, oracle, align), each optionally RULE+LABEL (e.g. ot+relabel)."""
     share_rewards: str = "source"
     """Comma-separated reward labels (source, zero, relabel) crossed with the rules given without one."""
     seeds: int = 3

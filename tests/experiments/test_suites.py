@@ -66,3 +66,24 @@ def test_quick_sizes_of_a_several_env_learner_are_whole_rounds():
     assert (odd.agent_steps, odd.eval_every) == (10_400, 1_040)
     odd, _ = quick_config(dataclasses.replace(base, total_steps=3 * 51_000), 3)
     assert (odd.agent_steps, odd.eval_every) == (10_200 // 8 * 8, 1_016)
+
+
+def test_the_held_out_swap_suite_shares_observations_across_families_and_not_rewards():
+    suite = get_suite("swap")
+    assert TrainConfig(tasks=suite.tasks, groups=suite.groups).group_ids == (0, 0, 1, 1)
+    specs = [dict(parse_task(t).kwargs) for t in suite.tasks]
+    colours = [s["target_color"] for s in specs]
+    sizes = [s["size"] for s in specs]
+    assert colours[0] == colours[1] != colours[2] == colours[3]  # a family: one target
+    assert sizes[:2] == sizes[2:] and sizes[0] != sizes[1]  # across: the same rooms
+    assert {s["n_goals"] for s in specs} == {2}  # both colours are in every room
+    design = {t for name in ("families", "conflict", "rooms") for t in get_suite(name).tasks}
+    assert not design & (set(suite.tasks) | set(get_suite("sizes").tasks))
+
+
+def test_the_held_out_sizes_suite_is_one_task_at_three_sizes_in_one_group():
+    suite = get_suite("sizes")
+    assert TrainConfig(tasks=suite.tasks, groups=suite.groups).group_ids == (0, 0, 0)
+    specs = [parse_task(t) for t in suite.tasks]
+    assert len({s.env_id for s in specs}) == 1
+    assert len({dict(s.kwargs)["size"] for s in specs}) == 3

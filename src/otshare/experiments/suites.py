@@ -20,7 +20,17 @@ name           what, and where it comes from
                different targets: the same observations, conflicting rewards. The other tasks'
                own rewards (``source``) are wrong for the receiver, ``relabel`` is right.
 ``rooms``      the left and right rooms of thesis Sec. 4.2.1, small budget: the quick default.
+``swap``       held out (issue 18): two families of multi-colour rooms (red and green goal, 9x9
+               and 10x10) with the targets swapped between them: across families the same
+               observations and opposite rewards; within a family one task up to its size.
+``sizes``      held out (issue 18): one task (an empty room, goal bottom left) at three sizes,
+               7x7, 8x8, 9x9, one group: sharing should clearly help.
 =============  ===============================================================================
+
+The held-out suites were defined (2026-12-17) before any rule was run on them, from tasks that
+the design suites (``families``, ``conflict``, ``rooms``) do not hold (other room sizes, the green
+target among two goals, the bottom-left corner), so that a rule designed and tuned on those is
+judged on tasks it never saw (docs/protection.md).
 """
 
 from __future__ import annotations
@@ -104,6 +114,15 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
     Suite("rooms", ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"), (), "thesis", 1_500,
           "the thesis's left and right rooms at a small budget",
           "thesis Sec. 4.2.1"),
+    Suite("swap", tuple(f"{_MC}:n_goals=2,target_color={c},size={n}"
+                        for c in ("red", "green") for n in (9, 10)),
+          ("0+1", "2+3"), "thesis", 15_000,
+          "held out: same observations, swapped targets across two families of colour rooms",
+          "otshare (held-out suite of issue 18, defined before any run on it)"),
+    Suite("sizes", tuple(f"OTShare/EmptyRoom-BottomLeft-v0:size={n}" for n in (7, 8, 9)),
+          ("0+1+2",), "thesis", 15_000,
+          "held out: one empty-room task at three sizes, where sharing should help",
+          "otshare (held-out suite of issue 18, defined before any run on it)"),
 )}
 """Every built-in suite by name."""
 
