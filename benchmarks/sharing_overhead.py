@@ -39,8 +39,11 @@ updates: ``round.update_round``) and for ``full`` with ``share_reward="relabel"`
 relabel info stored, the receivers' reward functions applied to every shared batch); each has its
 own within-repeat ratio to ``full``.
 
+And for ``align`` (issue 18): its round makes the self update, then the receivers' critic
+gradients on their own, a second own and the shared (labelled) batch, and the share updates.
+
 Targets: ``ot`` adds at most 10% to a ``full`` sharing round, for 2 and for 6 tasks (reported for
-both settings); so do ``cds`` and ``relabel`` (issue 12).
+both settings); so do ``cds`` and ``relabel`` (issue 12), and ``align`` (issue 18).
 """
 
 from __future__ import annotations
@@ -68,7 +71,7 @@ from sac_update import machine, result_header, write_result  # noqa: E402
 TARGET = 0.10
 
 
-ARMS = ("full", "ot", "cds", "full+relabel")
+ARMS = ("full", "ot", "cds", "full+relabel", "align")
 """The rules timed; ``full`` is the baseline of every ratio."""
 
 

@@ -17,7 +17,7 @@ from otshare.agents.config import DQNConfig, PPOConfig, SACConfig, updates_due
 from otshare.agents.registry import LEARNERS
 from otshare.sharing import RULES, OTConfig
 from otshare.sharing.labels import REWARD_LABELS
-from otshare.sharing.rules import CDSConfig
+from otshare.sharing.rules import RULES, AlignConfig, CDSConfig
 
 __all__ = ["TaskSpec", "TrainConfig", "parse_groups", "parse_task", "config_json", "config_to_dict",
            "config_from_dict",
@@ -121,8 +121,8 @@ class TrainConfig:
 
     tasks: tuple[str, ...] = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
     """Gymnasium task ids, each ID or ID:key=value,key=value; all must share observation and action spaces."""
-    sharing: Literal["none", "full", "ot", "cds", "oracle"] = "ot"
-    """Sharing rule: none (train alone), full (shared batches weigh 1), ot (weight D_self / D_share), cds (per sample: Q_i(s, a) >= a quantile of Q_i on own data), oracle (1 within a declared group, 0 across; needs --groups)."""
+    sharing: Literal[tuple(RULES)] = "ot"  # type: ignore[valid-type]  # the rule registry
+    """Sharing rule: none (train alone), full (shared batches weigh 1), ot (weight D_self / D_share), cds (per sample: Q_i(s, a) >= a quantile of Q_i on own data), oracle (1 within a declared group, 0 across; needs --groups), align (cos of the receiver's critic gradients on the shared and own batch over that on two own batches)."""
     share_reward: Literal["source", "zero", "relabel"] = "source"
     """Reward of shared transitions: source (the other task's, the thesis), zero (reward 0, as UDS), relabel (the receiving task's reward function; tasks must provide one)."""
     groups: tuple[str, ...] = ()
@@ -147,6 +147,8 @@ class TrainConfig:
     """Options of the ot rule."""
     cds: CDSConfig = CDSConfig()
     """Options of the cds rule."""
+    align: AlignConfig = AlignConfig()
+    """Options of the align rule."""
     sac: SACConfig = SACConfig()
     """Discrete-SAC hyper-parameters (thesis Table 4.5)."""
     ppo: PPOConfig = PPOConfig()

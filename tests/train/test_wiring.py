@@ -356,6 +356,42 @@ def test_q_values_are_the_receivers_critic_after_its_self_update(n, share_with, 
                                        rtol=1e-5, atol=1e-6)
 
 
+def _flat_critic_grad(state, batch) -> np.ndarray:
+    leaves = jax.tree.leaves(sac.critic_grad(state, batch))
+    return np.concatenate([np.asarray(x, np.float64).ravel() for x in leaves])
+
+
+def _cos(a, b) -> float:
+    return float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n, share_with, mode", [(2, "random", "relabel"), (3, "all", "source")])
+def test_alignment_is_the_cosine_of_the_receivers_critic_gradients_after_its_self_update(
+        n, share_with, mode, stub, tmp_path):
+    # pair p = s * n + i: receiver i's critic, after its self update, on its own batch and on
+    # its partner's batch as the share update sees it (with the run's reward label)
+    rule = stub([1.0] * n, needs=frozenset({"alignment"}))
+    before, after = _run(_config(n, share_with=share_with, share_reward=mode), tmp_path / "run")
+    (inputs,) = rule.inputs
+    k = n - 1 if share_with == "all" else 1
+    assert inputs.own.shape == (k * n, 0, 0) and inputs.q_own is None  # only what it needs
+    assert len({(int(i), int(j)) for i, j in zip(inputs.receiver, inputs.other)}) == k * n
+    buf = after.buffers
+    for p, (i, j) in enumerate(zip(inputs.receiver, inputs.other)):
+        state = _one_task(before.learners, i)
+        state, _ = sac.update(state, _batch_of(buf, i), np.ones(B, np.float32),
+                              jax.random.key(0))
+        g_own = _flat_critic_grad(state, _batch_of(buf, i))
+        want = _cos(g_own, _flat_critic_grad(state, _relabelled_batch(buf, j, i, mode)))
+        assert inputs.align_share[p] == pytest.approx(want, abs=2e-5)
+        # a capacity-1 buffer: the second own batch is the own batch again
+        assert inputs.align_self[p] == pytest.approx(1.0, abs=2e-5)
+        if mode != "source":  # the label changes the gradient
+            plain = _cos(g_own, _flat_critic_grad(state, _batch_of(buf, j)))
+            assert abs(plain - want) > 1e-3  # far beyond the 2e-5 above
+
+
 @pytest.mark.slow
 def test_oracle_rule_shares_within_declared_groups_only(tmp_path):
     config = dataclasses.replace(_config(4, sharing="none", share_with="all"), sharing="oracle",

@@ -39,7 +39,7 @@ from otshare.agents.networks import (
     split_batch,
 )
 
-__all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "epsilon", "init",
+__all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "critic_grad", "epsilon", "init",
            "q_values", "td_target", "update", "update_body"]
 
 METRIC_NAMES: tuple[str, ...] = ("q_loss", "q_values", "target_q", "epsilon")
@@ -132,15 +132,10 @@ def td_target(next_q_online: jax.Array, next_q_target: jax.Array, reward: jax.Ar
     return reward + discount * (1.0 - terminated) * value
 
 
-def update_body(state: DQNState, batch: Batch, weight: jax.Array, key: jax.Array):
-    """One update on ``batch`` with per-sample ``weight`` (unjitted; :func:`update` is its jitted
-    form; the trainer ``vmap``-s this body over tasks). Returns the new state and the metrics
-    :data:`METRIC_NAMES`: ``q_loss`` (the weighted loss), ``q_values`` (mean Q(s, a)),
-    ``target_q`` (mean target), ``epsilon`` (before the update). An all-zero ``weight`` returns
-    ``state`` unchanged."""
-    del key  # the update draws nothing
+def _td_loss(state: DQNState, batch: Batch, weight: jax.Array):
+    """``(loss_fn, target)``: ``loss_fn(q_params) -> (L, Q(s, a))``, the weighted TD loss of the
+    module docstring on ``batch`` against its (constant) targets ``target`` (B,)."""
     config, spec = state.config, state.spec
-    weight = check_batch(batch, weight, spec)
     reward = batch.reward.astype(jnp.float32)
     terminated = batch.terminated.astype(jnp.float32)
     discount = config.gamma if batch.discount is None else batch.discount.astype(jnp.float32)
@@ -156,6 +151,28 @@ def update_body(state: DQNState, batch: Batch, weight: jax.Array, key: jax.Array
         per_sample = optax.huber_loss(err, delta=1.0) if config.huber else 0.5 * err ** 2
         return jnp.mean(weight * per_sample), q_a
 
+    return loss_fn, target
+
+
+def critic_grad(state: DQNState, batch: Batch) -> dict:
+    """The gradient of the TD loss on ``batch`` (every weight 1) with respect to the online Q
+    parameters, at ``state`` (a pytree like ``state.q_params``; for rules that need
+    ``alignment``, :mod:`otshare.train.round`)."""
+    weight = check_batch(batch, jnp.ones(batch.action.shape[:1]), state.spec)
+    loss_fn, _ = _td_loss(state, batch, weight)
+    return jax.grad(lambda p: loss_fn(p)[0])(state.q_params)
+
+
+def update_body(state: DQNState, batch: Batch, weight: jax.Array, key: jax.Array):
+    """One update on ``batch`` with per-sample ``weight`` (unjitted; :func:`update` is its jitted
+    form; the trainer ``vmap``-s this body over tasks). Returns the new state and the metrics
+    :data:`METRIC_NAMES`: ``q_loss`` (the weighted loss), ``q_values`` (mean Q(s, a)),
+    ``target_q`` (mean target), ``epsilon`` (before the update). An all-zero ``weight`` returns
+    ``state`` unchanged."""
+    del key  # the update draws nothing
+    config = state.config
+    weight = check_batch(batch, weight, state.spec)
+    loss_fn, target = _td_loss(state, batch, weight)
     (loss, q_a), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.q_params)
     updates, opt_state = _optimiser(config).update(grads, state.opt_state, state.q_params)
     params = optax.apply_updates(state.q_params, updates)

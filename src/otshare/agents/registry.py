@@ -9,8 +9,9 @@ A learner is a module of pure functions on typed state (``otshare.agents.sac``,
     buffer, then self and share updates on batches drawn from the buffers. The module provides
     ``init(key, spec, hp)``, ``act(state, obs, key, greedy)``, ``update_body(state, batch,
     weight, key) -> (state, metrics)`` (unjitted, so the trainer can ``vmap`` and fuse it),
-    ``q_values(state, obs) -> (Q1, Q2)`` (for rules that need them, e.g. cds), ``Batch`` and
-    ``METRIC_NAMES``; its hyper-parameters carry the replay settings (``buffer_size``,
+    ``q_values(state, obs) -> (Q1, Q2)`` (for rules that need them, e.g. cds),
+    ``critic_grad(state, batch)`` (the critic loss's gradient, for rules that need
+    ``alignment``, e.g. align), ``Batch`` and ``METRIC_NAMES``; its hyper-parameters carry the replay settings (``buffer_size``,
     ``batch_size``, ``learning_starts``, ``update_frequency``, ``gradient_steps``, ``num_envs``,
     ``n_step``, ``gamma``).
 ``rollout`` (on-policy; each task alone, no sharing)

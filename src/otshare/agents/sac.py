@@ -69,6 +69,7 @@ __all__ = [
     "act",
     "update",
     "update_body",
+    "critic_grad",
     "soft_target",
     "critic_loss",
     "actor_loss",
@@ -330,6 +331,46 @@ def act(state: SACState, obs: jax.Array, key: jax.Array, greedy: bool | jax.Arra
 
 
 # --------------------------------------------------------------------------- the update
+def _critic_loss_fn(state: SACState, batch: Batch, weight: jax.Array):
+    """``q_loss_fn({"qf1": ..., "qf2": ...}) -> (L_Q, (L_1, L_2))``: the twin critics' weighted
+    loss (:func:`critic_loss`) on ``batch`` against the soft target (:func:`soft_target`) from
+    the target critics and the current policy at ``s'``."""
+    config, spec = state.config, state.spec
+    actor_net, qf_net = _actor(spec, config), _qf(spec, config)
+    next_logits = actor_net.apply(state.actor_params, batch.next_obs)
+    next_target = soft_target(
+        jax.nn.softmax(next_logits),
+        jax.nn.log_softmax(next_logits),
+        qf_net.apply(state.qf1_target_params, batch.next_obs),
+        qf_net.apply(state.qf2_target_params, batch.next_obs),
+        batch.reward.astype(jnp.float32),
+        batch.terminated.astype(jnp.float32),
+        jnp.exp(state.log_alpha),
+        config.gamma if batch.discount is None else batch.discount.astype(jnp.float32),
+    )
+
+    def q_loss_fn(q_params):
+        qf1_loss, qf2_loss = critic_loss(
+            qf_net.apply(q_params["qf1"], batch.obs),
+            qf_net.apply(q_params["qf2"], batch.obs),
+            batch.action,
+            next_target,
+            weight,
+        )
+        return qf1_loss + qf2_loss, (qf1_loss, qf2_loss)
+
+    return q_loss_fn
+
+
+def critic_grad(state: SACState, batch: Batch) -> dict:
+    """The gradient of the twin critics' loss on ``batch`` (every weight 1) with respect to
+    ``{"qf1": ..., "qf2": ...}`` at ``state`` (for rules that need ``alignment``,
+    :mod:`otshare.train.round`)."""
+    weight = check_batch(batch, jnp.ones(batch.action.shape[:1]), state.spec)
+    q_params = {"qf1": state.qf1_params, "qf2": state.qf2_params}
+    return jax.grad(lambda p: _critic_loss_fn(state, batch, weight)(p)[0])(q_params)
+
+
 def update_body(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array):
     """One discrete-SAC update on ``batch`` with per-sample ``weight`` (unjitted: :func:`update` is its
     jitted form; the trainer ``vmap``-s this body over tasks and fuses it into larger jitted steps,
@@ -363,33 +404,9 @@ def update_body(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array
     actor_net, qf_net = _actor(spec, config), _qf(spec, config)
     actor_tx, q_tx, alpha_tx = _optimisers(config)
     alpha = jnp.exp(state.log_alpha)
-    reward = batch.reward.astype(jnp.float32)
-    terminated = batch.terminated.astype(jnp.float32)
 
-    # 1. soft target from the target critics and the current policy at s'
-    next_logits = actor_net.apply(state.actor_params, batch.next_obs)
-    next_target = soft_target(
-        jax.nn.softmax(next_logits),
-        jax.nn.log_softmax(next_logits),
-        qf_net.apply(state.qf1_target_params, batch.next_obs),
-        qf_net.apply(state.qf2_target_params, batch.next_obs),
-        reward,
-        terminated,
-        alpha,
-        config.gamma if batch.discount is None else batch.discount.astype(jnp.float32),
-    )
-
-    # 2. twin critics
-    def q_loss_fn(q_params):
-        qf1_loss, qf2_loss = critic_loss(
-            qf_net.apply(q_params["qf1"], batch.obs),
-            qf_net.apply(q_params["qf2"], batch.obs),
-            batch.action,
-            next_target,
-            weight,
-        )
-        return qf1_loss + qf2_loss, (qf1_loss, qf2_loss)
-
+    # 1.-2. the twin critics on the soft target
+    q_loss_fn = _critic_loss_fn(state, batch, weight)
     q_params = {"qf1": state.qf1_params, "qf2": state.qf2_params}
     (qf_loss, (qf1_loss, qf2_loss)), q_grads = jax.value_and_grad(q_loss_fn, has_aux=True)(q_params)
     q_updates, q_opt_state = q_tx.update(q_grads, state.q_opt_state, q_params)

@@ -22,6 +22,12 @@ calls it once per round with all pairs, so a distance can share work across them
   counts (weight 1) iff the receiver's ``Q_1(s, a)`` is at least the ``q``-quantile of its
   ``Q_1`` on its own batch, else 0; per sample.
 * ``oracle``: weight 1 between tasks of the same declared group, 0 across (needs groups).
+* ``align``: gradient alignment (issue 18; after PCGrad's conflict test, Yu et al. 2020):
+  ``w = clip(cos(g_own, g_shared) / max(cos(g_own, g_second), floor), 0, max_weight)`` with
+  ``g_x`` the receiver's critic-loss gradient on batch ``x`` (its own batch, a second own batch,
+  the shared batch with the run's reward label): the analogue of Algorithm 6's
+  ``D_self / D_share`` in the receiver's gradient space, 0 for a batch that would pull its
+  critic at right angles to or against its own data. Per batch.
 
 What reward the receiver learns from on a shared transition (the other task's, zero, or its own
 reward function's) is a separate stage, :mod:`otshare.sharing.labels`, composable with every rule.
@@ -32,6 +38,7 @@ returns and never branches on the rule's name.
 
 from otshare.sharing.rules import (
     DISTANCES,
+    AlignConfig,
     NEEDS,
     RULES,
     CDSConfig,
@@ -44,5 +51,6 @@ from otshare.sharing.rules import (
     rule_inputs,
 )
 
-__all__ = ["DISTANCES", "NEEDS", "RULES", "CDSConfig", "RuleInputs", "ShareDecision",
+__all__ = ["DISTANCES", "NEEDS", "RULES", "AlignConfig", "CDSConfig", "RuleInputs",
+           "ShareDecision",
            "OTConfig", "SharingConfig", "SharingRule", "make_rule", "rule_inputs"]

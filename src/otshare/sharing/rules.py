@@ -13,6 +13,7 @@ from otshare import checks
 # command line builds OTConfig without them (``otshare --help`` stays fast).
 
 __all__ = [
+    "AlignConfig",
     "CDSConfig",
     "NEEDS",
     "RuleInputs",
@@ -27,7 +28,7 @@ __all__ = [
     "rule_inputs",
 ]
 
-RuleName = Literal["none", "full", "ot", "cds", "oracle"]
+RuleName = Literal["none", "full", "ot", "cds", "oracle", "align"]
 DistanceName = Literal["sliced", "max_sliced", "sinkhorn", "exact"]
 Features = Literal["obs", "position"]
 
@@ -44,10 +45,12 @@ class ShareDecision(NamedTuple):
     d_share: np.ndarray
 
 
-NEEDS = frozenset({"features", "q_values"})
+NEEDS = frozenset({"features", "q_values", "alignment"})
 """What a rule may declare in its ``needs`` (the trainer computes nothing a rule does not need):
 ``features``, the state features of the receiver's two own batches and of the shared batch;
-``q_values``, the receiver's Q on its own batch and on the shared batch."""
+``q_values``, the receiver's Q on its own batch and on the shared batch; ``alignment``, the
+cosine between the receiver's critic-loss gradient on its own batch and on a second own batch,
+and on the shared batch (with the rewards the share update will use)."""
 
 
 class RuleInputs(NamedTuple):
@@ -65,6 +68,12 @@ class RuleInputs(NamedTuple):
         shared batch, after the round's self update. None unless the rule needs ``q_values``.
     groups : int array, shape (n_tasks,)
         The declared group of every task of the run (each task its own group if none declared).
+    align_self, align_share : float arrays, shape (k,), or None
+        ``cos(g_own, g_second)`` and ``cos(g_own, g_shared)``: ``g_x`` is the gradient of the
+        receiver's critic loss (every weight 1) on batch ``x`` with respect to its critic's
+        parameters, after the round's self update; ``own`` is the batch of that self update,
+        ``second`` another batch of the receiver's buffer, ``shared`` the shared batch with the
+        reward label of the run. None unless the rule needs ``alignment``.
     """
 
     receiver: np.ndarray
@@ -75,19 +84,21 @@ class RuleInputs(NamedTuple):
     q_own: np.ndarray | None = None
     q_shared: np.ndarray | None = None
     groups: np.ndarray | None = None
+    align_self: np.ndarray | None = None
+    align_share: np.ndarray | None = None
 
 
 def rule_inputs(own, own_second, shared, receiver=None, other=None, q_own=None, q_shared=None,
-                groups=None) -> RuleInputs:
+                groups=None, align_self=None, align_share=None) -> RuleInputs:
     """:class:`RuleInputs` with defaults for what is not given: pairs ``(0, 1), (1, 2), ...``,
-    no Q-values, every task its own group."""
+    no Q-values or alignments, every task its own group."""
     k = len(own)
     receiver = np.arange(k) if receiver is None else np.asarray(receiver)
     other = (receiver + 1) if other is None else np.asarray(other)
     if groups is None:
         groups = np.arange(max(int(receiver.max(initial=0)), int(other.max(initial=0))) + 1)
     return RuleInputs(receiver, other, own, own_second, shared, q_own, q_shared,
-                      np.asarray(groups))
+                      np.asarray(groups), align_self, align_share)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -297,11 +308,30 @@ class CDSConfig:
             raise ValueError(f"cds quantile must be in [0, 1], got {self.quantile}")
 
 
+@dataclasses.dataclass(frozen=True)
+class AlignConfig:
+    """Options of the align rule (gradient alignment; docs/train.md)."""
+
+    floor: float = 0.1
+    """Least cos(g_own, g_second) the weight divides by: w = clip(cos_share / max(cos_self, floor), 0, max_weight)."""
+    max_weight: float = 1.0
+    """Upper clip of the align weight."""
+
+    def __post_init__(self) -> None:
+        if not checks.active():  # parsing the command line: checked once parsed
+            return
+        if not 0.0 < self.floor <= 1.0:
+            raise ValueError(f"align floor must be in (0, 1], got {self.floor}")
+        if not self.max_weight > 0:
+            raise ValueError(f"align max_weight must be > 0, got {self.max_weight}")
+
+
 class RuleOptions(NamedTuple):
     """The options of every configurable rule, handed to each rule's factory."""
 
     ot: OTConfig = OTConfig()
     cds: CDSConfig = CDSConfig()
+    align: AlignConfig = AlignConfig()
 
 
 NAN = float("nan")
@@ -375,21 +405,49 @@ def _oracle(options: RuleOptions) -> SharingRule:
     return rule
 
 
+def align_weight(cos_self: np.ndarray, cos_share: np.ndarray, floor: float,
+                 max_weight: float) -> np.ndarray:
+    """``clip(cos_share / max(cos_self, floor), 0, max_weight)`` elementwise: a shared batch
+    counts as much as its gradient agrees with the receiver's own, measured against how well two
+    of the receiver's own batches agree; a gradient at right angles or opposed counts 0.
+
+    >>> align_weight(np.array([0.5, 0.5, 0.5, 0.01]), np.array([0.5, 0.25, -0.3, 0.05]), 0.1, 1.0)
+    array([1. , 0.5, 0. , 0.5])
+    """
+    cos_self = np.maximum(np.asarray(cos_self, np.float64), floor)
+    return np.clip(np.asarray(cos_share, np.float64) / cos_self, 0.0, max_weight)
+
+
+def _align(options: RuleOptions) -> SharingRule:
+    config = options.align
+
+    def rule(inputs: RuleInputs, rng):
+        weight = align_weight(inputs.align_self, inputs.align_share, config.floor,
+                              config.max_weight)
+        # logged as cosine distances, 1 - cos, in the d_self / d_share columns
+        return ShareDecision(weight, 1.0 - np.asarray(inputs.align_self, np.float64),
+                             1.0 - np.asarray(inputs.align_share, np.float64))
+
+    rule.needs = frozenset({"alignment"})
+    return rule
+
+
 RULES: dict[str, Callable[[RuleOptions], SharingRule]] = {
     "none": _constant(0.0),
     "full": _constant(1.0),
     "ot": _ot,
     "cds": _cds,
     "oracle": _oracle,
+    "align": _align,
 }
 
 
-def make_rule(name: str, ot: OTConfig = OTConfig(),
-              cds: CDSConfig = CDSConfig()) -> SharingRule:
+def make_rule(name: str, ot: OTConfig = OTConfig(), cds: CDSConfig = CDSConfig(),
+              align: AlignConfig = AlignConfig()) -> SharingRule:
     """The rule function called ``name`` (a key of ``RULES``), with the options of its kind."""
     if name not in RULES:
         raise ValueError(f"sharing rule must be one of {', '.join(RULES)}; got {name!r}")
-    rule = RULES[name](RuleOptions(ot, cds))
+    rule = RULES[name](RuleOptions(ot, cds, align))
     unknown = set(getattr(rule, "needs", ())) - NEEDS
     if not hasattr(rule, "needs") or unknown:
         raise ValueError(f"rule {name!r} must declare needs, a subset of {sorted(NEEDS)}")

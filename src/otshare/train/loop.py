@@ -105,7 +105,7 @@ def round_context(config: TrainConfig, relabel: Relabel | None, n_actions: int) 
     module = learner.load()
     return RoundContext(
         learner=module, steps=replay_steps(module), hp=learner.hyper(config),
-        rule=make_rule(config.sharing, config.ot, config.cds),
+        rule=make_rule(config.sharing, config.ot, config.cds, config.align),
         groups=np.asarray(config.group_ids), share_reward=config.share_reward,
         share_with=config.share_with, features=config.ot.features, relabel=relabel,
         overlap=overlap_rule(), n_actions=n_actions)

@@ -10,7 +10,8 @@ A round (``n_step_interact = n_step_update_self = n_step_update_share = 1``, as 
 3. **rule**: for every agent (the *receiver*) and its partner task(s), the sharing rule weighs a
    batch of the partner's buffer (the *shared* batch) from the receiver's *own* batch of step 2,
    a second own batch (so that D_self can be measured), the partner's batch, and what else the
-   rule declares it needs (the receiver's Q-values, the task groups);
+   rule declares it needs (the receiver's Q-values, the task groups, the alignment of its
+   critic gradients on those batches);
 4. **reward label**: the shared batch's rewards are kept, zeroed or relabelled (its own stage,
    :mod:`otshare.sharing.labels`);
 5. **share update**: every receiver updates on the shared batch with the rule's weights;
@@ -62,6 +63,7 @@ class ReplaySteps(NamedTuple):
     share_step: Any  # (states, batch, share_batches, share_weights, key) -> (states, metrics, key)
     share_only: Any  # (states, share_batches, share_weights, key) -> (states, key)
     q_values: Any  # (states, own_obs, own_action, shared_obs, shared_action) -> (n, 1 + k, B)
+    alignment: Any  # (states, own, second, shared) -> (cos_self (n,), cos_share (n, k))
 
 
 @functools.lru_cache(maxsize=None)
@@ -120,8 +122,29 @@ def replay_steps(learner: ModuleType) -> ReplaySteps:
         return jax.vmap(per_task, in_axes=(0, 0, 0, 1, 1))(states, own_obs, own_action,
                                                             shared_obs, shared_action)
 
+    @jax.jit
+    def alignment(states, own, second, shared):
+        """Each task's ``cos(g_own, g_second)`` (n,) and ``cos(g_own, g_shared)`` (n, k), with
+        ``g_x = learner.critic_grad(state, x)`` flattened; ``own``, ``second`` have leading
+        axes (n, B), ``shared`` (k, n, B). A zero gradient has cosine 0 with everything."""
+
+        def flat_grad(state, batch):
+            leaves = jax.tree.leaves(learner.critic_grad(state, batch))
+            return jnp.concatenate([x.ravel() for x in leaves])
+
+        def cos(a, b):
+            norms = jnp.linalg.norm(a) * jnp.linalg.norm(b)
+            return jnp.where(norms > 0, jnp.dot(a, b) / jnp.where(norms > 0, norms, 1.0), 0.0)
+
+        def per_task(state, own_b, second_b, shared_b):
+            g = flat_grad(state, own_b)
+            g_shared = jax.vmap(lambda b: flat_grad(state, b))(shared_b)
+            return cos(g, flat_grad(state, second_b)), jax.vmap(lambda x: cos(g, x))(g_shared)
+
+        return jax.vmap(per_task, in_axes=(0, 0, 0, 1))(states, own, second, shared)
+
     return ReplaySteps(act_all, jax.jit(self_updates), share_step, jax.jit(share_updates),
-                       q_values)
+                       q_values, alignment)
 
 
 def overlap_rule() -> bool:
@@ -246,13 +269,19 @@ def update_round(state, ctx: RoundContext) -> dict:
     shared = Transitions(*(f[n:] for f in drawn))  # (k * n, B, ...): pair p = s * n + i
     batch = to_batch(ctx.learner, own, ctx.gamma)
     needs = ctx.rule.needs
-    split = bool(k) and ("q_values" in needs or ("features" in needs and ctx.overlap))
+    split = bool(k) and (bool({"q_values", "alignment"} & needs)
+                         or ("features" in needs and ctx.overlap))
     if split:  # dispatched: XLA runs the self update while the host goes on
         state.learners, metrics, state.key = steps.self_step(state.learners, batch, state.key)
     weights = np.zeros((k, n, hp.batch_size), np.float32)
     receivers, others = np.tile(tasks, k), partners.reshape(-1)
+    # the shared batches as the share updates see them (reward label applied), made before the
+    # rule only for a rule that measures them (alignment), else only if some weight is not 0
+    share_batches = None
+    if k and "alignment" in needs:
+        share_batches = labelled_batches(ctx, shared, receivers, k, n)
     if k:
-        inputs = rule_inputs(state, ctx, own, shared, receivers, others, k)
+        inputs = rule_inputs(state, ctx, own, shared, receivers, others, k, batch, share_batches)
         dec = ctx.rule(inputs, state.rng)  # all k * n pairs at once
         w = np.asarray(dec.weight, np.float64)
         per_pair = w if w.ndim == 1 else w.mean(axis=1)
@@ -262,12 +291,8 @@ def update_round(state, ctx: RoundContext) -> dict:
             state.window.add_share(int(receivers[p]), int(others[p]), float(per_pair[p]),
                                    float(dec.d_self[p]), float(dec.d_share[p]))
     if weights.any():
-        reward, terminated = label_shared(ctx.share_reward, shared.reward, shared.terminated,
-                                          shared.info, receivers, ctx.relabel)
-        labelled = shared._replace(reward=reward, terminated=terminated)
-        share_batches = to_batch(
-            ctx.learner, Transitions(*(f.reshape((k, n) + f.shape[1:]) for f in labelled)),
-            ctx.gamma)
+        if share_batches is None:
+            share_batches = labelled_batches(ctx, shared, receivers, k, n)
         if split:
             state.learners, state.key = steps.share_only(state.learners, share_batches, weights,
                                                          state.key)
@@ -279,11 +304,26 @@ def update_round(state, ctx: RoundContext) -> dict:
     return metrics
 
 
+def labelled_batches(ctx: RoundContext, shared: Transitions, receivers: np.ndarray, k: int,
+                     n: int):
+    """The ``k * n`` shared batches with the run's reward label (:func:`label_shared`), as the
+    learner's batch with leading axes (k, n)."""
+    reward, terminated = label_shared(ctx.share_reward, shared.reward, shared.terminated,
+                                      shared.info, receivers, ctx.relabel)
+    labelled = shared._replace(reward=reward, terminated=terminated)
+    return to_batch(ctx.learner,
+                    Transitions(*(f.reshape((k, n) + f.shape[1:]) for f in labelled)), ctx.gamma)
+
+
 def rule_inputs(state, ctx: RoundContext, own: Transitions, shared: Transitions,
-                receivers: np.ndarray, others: np.ndarray, k: int) -> RuleInputs:
+                receivers: np.ndarray, others: np.ndarray, k: int, own_batch=None,
+                share_batches=None) -> RuleInputs:
     """What the rule declared it needs, for all ``k * n`` (receiver, other) pairs: features of
     the receiver's own batch, of a second own batch and of the shared batch; the receiver's
-    Q-values (after its self update) on its own and on the shared batch; the task groups."""
+    Q-values (after its self update) on its own and on the shared batch; the task groups; the
+    alignments of its critic gradients (after its self update) on its own batch (``own_batch``,
+    the self update's) with a second own batch and with the shared, labelled, batch
+    (``share_batches``)."""
     n, hp, needs = state.n_tasks, ctx.hp, ctx.rule.needs
     tasks = np.arange(n)
     f_own = f_own_second = f_shared = np.zeros((k * n, 0, 0), np.float32)
@@ -303,7 +343,16 @@ def rule_inputs(state, ctx: RoundContext, own: Transitions, shared: Transitions,
                                           shared.action.reshape(k, n, -1)))
         q_own = np.tile(q[:, 0], (k, 1))
         q_shared = q[:, 1:].transpose(1, 0, 2).reshape(k * n, -1)
-    return RuleInputs(receivers, others, f_own, f_own_second, f_shared, q_own, q_shared, ctx.groups)
+    align_self = align_share = None
+    if "alignment" in needs:  # a second own batch, whole: its gradient needs every field
+        second = to_batch(ctx.learner, sample(state.buffers, tasks, hp.batch_size, state.rng),
+                          ctx.gamma)
+        cos_self, cos_share = (np.asarray(x, np.float64) for x in ctx.steps.alignment(
+            state.learners, own_batch, second, share_batches))
+        align_self = np.tile(cos_self, k)  # pair p = s * n + i
+        align_share = cos_share.T.reshape(k * n)
+    return RuleInputs(receivers, others, f_own, f_own_second, f_shared, q_own, q_shared,
+                      ctx.groups, align_self, align_share)
 
 
 def other_tasks(n: int, mode: str, rng: np.random.Generator) -> np.ndarray:

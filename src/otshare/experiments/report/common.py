@@ -22,7 +22,7 @@ REPORT_FILE = "report.md"
 FIG_DIR = "figures"
 N_BOOT = 2000
 SETUP_COLOURS = {"none": "tab:gray", "full": "tab:orange", "ot": "tab:blue", "cds": "tab:green",
-                 "oracle": "tab:purple"}
+                 "oracle": "tab:purple", "align": "tab:red"}
 
 
 # --------------------------------------------------------------------------- loading results

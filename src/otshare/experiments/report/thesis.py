@@ -101,7 +101,7 @@ def has_thesis_settings(run: Run, name: str) -> bool:
     algo = thesis["algo"]
     skip = set(BUDGET_KEYS) | set(_OUTPUT_KEYS) | {"tasks"}
     skip |= {k for k in LEARNERS if k != algo}  # the other learners' options
-    skip.add("cds")  # the cds rule's options (no thesis rule)
+    skip |= {"cds", "align"}  # the options of rules that are no thesis rule
     if cfg.get("sharing") != "ot":
         skip.add("ot")
     return all(cfg.get(k, v) == v for k, v in thesis.items() if k not in skip)
