@@ -109,7 +109,7 @@ def test_none_and_full_rules():
     rng = np.random.default_rng(0)
     np.testing.assert_array_equal(make_rule("none")(rule_inputs(x, x, x), rng).weight, [0.0, 0.0])
     np.testing.assert_array_equal(make_rule("full")(rule_inputs(x, x, x), rng).weight, [1.0, 1.0])
-    assert set(RULES) == {"none", "full", "ot", "cds", "oracle"}
+    assert set(RULES) == {"none", "full", "ot", "cds", "oracle", "align"}
     with pytest.raises(ValueError, match="sharing rule must be one of"):
         make_rule("half")
 
