@@ -32,15 +32,20 @@ def test_ctrl_c_stops_the_workers_at_once(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path)],
                             start_new_session=True, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT)
-    metrics = [tmp_path / f"r{i}" / "metrics.csv" for i in range(2)]
-    deadline = time.time() + 120
-    while not all(m.exists() for m in metrics) and time.time() < deadline:
-        time.sleep(0.2)  # both workers are training
-    assert all(m.exists() for m in metrics), proc.communicate(timeout=5)[0]
-    t0 = time.perf_counter()
-    os.killpg(proc.pid, signal.SIGINT)
-    proc.wait(timeout=30)
-    stopped = time.perf_counter() - t0
+    try:
+        metrics = [tmp_path / f"r{i}" / "metrics.csv" for i in range(2)]
+        deadline = time.time() + 120
+        while not all(m.exists() for m in metrics) and time.time() < deadline:
+            time.sleep(0.2)  # both workers are training
+        assert all(m.exists() for m in metrics), "the workers wrote no metrics within 120 s"
+        t0 = time.perf_counter()
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=30)
+        stopped = time.perf_counter() - t0
+    finally:  # a failed check must not leave the sweep and its workers training (400k steps)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     sizes = [m.stat().st_size for m in metrics]
     time.sleep(2)
     assert [m.stat().st_size for m in metrics] == sizes  # no worker still writing
