@@ -117,7 +117,8 @@ def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int
     tmp = tempfile.TemporaryDirectory()
     learning_starts = None
     for arm in ARMS:
-        cfg = _config(n_tasks, arm, 1)
+        # any budget past learning_starts: a budget with no update is refused (config checks)
+        cfg = _config(n_tasks, arm, 10**6)
         learning_starts = cfg.sac.learning_starts
         relabel = loop.relabel_of(cfg)
         state, labels = run_state.init_state(cfg, relabel)
