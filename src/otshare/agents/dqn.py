@@ -39,8 +39,8 @@ from otshare.agents.networks import (
     split_batch,
 )
 
-__all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "critic_grad", "epsilon", "init",
-           "q_values", "td_target", "update", "update_body"]
+__all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "critic_grad", "epsilon",
+           "init", "q_values", "td_target", "update", "update_body"]
 
 METRIC_NAMES: tuple[str, ...] = ("q_loss", "q_values", "target_q", "epsilon")
 """The metrics :func:`update` returns, in this order."""

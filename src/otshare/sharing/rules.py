@@ -28,7 +28,6 @@ __all__ = [
     "rule_inputs",
 ]
 
-RuleName = Literal["none", "full", "ot", "cds", "oracle", "align"]
 DistanceName = Literal["sliced", "max_sliced", "sinkhorn", "exact"]
 Features = Literal["obs", "position"]
 
