@@ -1,0 +1,131 @@
+"""Verdicts between the arms of two comparisons of the same plan, from their compare.json alone.
+
+When a comparison's rules were run in two invocations whose run folders are not both at hand
+(e.g. ``none,full,ot`` in one session, ``cds`` later into another ``--out``), ``otshare report``
+cannot rebuild one report: it reads the runs. The per-run AUCs are in each ``compare.json``
+(``results.arms.<arm>.auc_per_run``, runs x tasks), and the verdicts need nothing else. This
+script checks that both plans are the same comparison (tasks, groups, seeds, every train
+setting but the rule) and prints, for the merged arms, the tables of compare.md that depend only
+on the AUCs: each arm's AUC, the pairwise verdicts and the protection table, computed with the
+report's own functions (the same bootstrap, seed and margin), and writes them as JSON.
+
+    python scripts/merge_compare.py A/compare.json B/compare.json --out merged.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from otshare.experiments import aggregate as agg
+from otshare.experiments.report.common import N_BOOT, _diff
+from otshare.experiments.report.verdicts import MARGIN, MIN_SEEDS, compare_pair, protects
+from otshare.train.progress import short_task
+
+IGNORED = {"align"}
+"""Settings of a plan's base config that no rule but their own reads (a later version adds them
+with defaults): a difference there does not make two plans different comparisons."""
+
+
+def _load(path: Path) -> dict:
+    try:
+        plan = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        sys.exit(f"error: {path} cannot be read ({err}); give the compare.json of a comparison")
+    if not plan.get("results", {}).get("arms"):
+        sys.exit(f"error: {path} has no results; run `otshare report` on its folder first")
+    return plan
+
+
+def same_plan(a: dict, b: dict) -> list[str]:
+    """The settings in which plans ``a`` and ``b`` differ (the rule and ``IGNORED`` aside)."""
+    diffs = [k for k in ("tasks", "groups", "seeds") if a.get(k) != b.get(k)]
+    ba, bb = a.get("base", {}), b.get("base", {})
+    skip = IGNORED | {"sharing", "share_reward", "seed"}
+    diffs += [f"base.{k}" for k in sorted(set(ba) | set(bb)) if k not in skip
+              and ba.get(k) != bb.get(k)]
+    return diffs
+
+
+def merged_verdicts(aucs: dict[str, np.ndarray], tasks: list[str]) -> dict:
+    """Each arm's mean AUC [CI], every pair's difference and verdict, and the protection table
+    (each rule's per-task AUC minus ``none``'s), from ``aucs``: arm -> (seeds, tasks), the
+    tasks named by ``tasks``."""
+    out: dict = {"arms": {}, "pairs": {}, "protection": {}}
+    for name, a in aucs.items():
+        out["arms"][name] = agg.bootstrap_ci(a, agg.mean, N_BOOT).__dict__
+    for x, y in itertools.combinations(aucs, 2):
+        d = _diff(aucs[x], aucs[y])
+        out["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": compare_pair(d, x, y)}
+    if "none" in aucs:
+        base = aucs["none"]
+        for name, a in aucs.items():
+            if name == "none":
+                continue
+            per_task = [_diff(a[:, t:t + 1], base[:, t:t + 1]) for t in range(a.shape[1])]
+            verdict, shown = protects(per_task, tasks)
+            gain = None
+            if "full" in aucs and name != "full":
+                g = _diff(a, aucs["full"])
+                gain = {"ci": g.__dict__, "verdict": compare_pair(g, name, "full")}
+            out["protection"][name] = {"per_task": [d.__dict__ for d in per_task],
+                                       "verdict": verdict, "tasks_shown_not_hurt": shown,
+                                       "gain_over_full": gain}
+    return out
+
+
+def _ci(d: dict) -> str:
+    return agg.CI(d["estimate"], d["low"], d["high"]).format()
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("plans", nargs="+", type=Path, help="compare.json files of one plan")
+    p.add_argument("--out", type=Path, help="write the merged numbers here (JSON)")
+    args = p.parse_args(argv)
+    plans = [_load(f) for f in args.plans]
+    for f, other in zip(args.plans[1:], plans[1:]):
+        diffs = same_plan(plans[0], other)
+        if diffs:
+            sys.exit(f"error: {f} is not the same comparison as {args.plans[0]}: they differ in "
+                     + ", ".join(diffs))
+    aucs: dict[str, np.ndarray] = {}
+    for f, plan in zip(args.plans, plans):
+        for name, arm in plan["results"]["arms"].items():
+            if name in aucs:
+                sys.exit(f"error: arm {name} is in more than one of the plans ({f})")
+            a = np.asarray(arm["auc_per_run"], dtype=float)
+            if a.shape[0] < MIN_SEEDS:
+                sys.exit(f"error: arm {name} in {f} has {a.shape[0]} seeds; verdicts need "
+                         f"at least {MIN_SEEDS}")
+            aucs[name] = a
+    tasks = [short_task(t, True) for t in plans[0]["tasks"]]
+    res = merged_verdicts(aucs, tasks)
+    print("| rule | seeds | AUC (mean over tasks) [95% CI] |\n|---|---|---|")
+    for name, ci in res["arms"].items():
+        print(f"| {name} | {aucs[name].shape[0]} | {_ci(ci)} |")
+    print(f"\n| pair | AUC difference [95% CI] | verdict (margin {MARGIN}) |\n|---|---|---|")
+    for pair, v in res["pairs"].items():
+        print(f"| {pair} | {_ci(v['ci'])} | {v['verdict']} |")
+    if res["protection"]:
+        print("\n| rule | " + " | ".join(f"{t} - none" for t in tasks)
+              + " | protection | shown not hurt | AUC - full's |\n|"
+              + "---|" * (len(tasks) + 4))
+        for name, v in res["protection"].items():
+            g = v["gain_over_full"]
+            gain = "-" if g is None else f"{_ci(g['ci'])}: {g['verdict']}"
+            print(f"| {name} | " + " | ".join(_ci(d) for d in v["per_task"])
+                  + f" | {v['verdict']} | {v['tasks_shown_not_hurt']} of {len(tasks)} | {gain} |")
+    if args.out:
+        args.out.write_text(json.dumps({"plans": [str(f) for f in args.plans], "tasks":
+                                        plans[0]["tasks"], **res}, indent=1) + "\n")
+        print(f"\nwrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,71 @@
+"""scripts/merge_compare.py: the verdicts of arms run in two invocations of one comparison plan,
+from their compare.json files alone, must be the report's own verdicts."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+spec = importlib.util.spec_from_file_location("merge_compare", ROOT / "scripts" / "merge_compare.py")
+merge = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(merge)
+
+
+def _compare_dir(tmp_path, write_run, name, arms_scores, tasks=("A-v0", "B-v0")):
+    """A comparison folder with one finished run per (arm, seed), reported; each task's eval
+    return is constant over the run (so it is the run's AUC of that task)."""
+    from otshare import checks
+    from otshare.config import TrainConfig
+    from otshare.experiments.report.compare import build_compare_report
+
+    root = tmp_path / name
+    seeds = len(next(iter(arms_scores.values())))
+    (root / "runs").mkdir(parents=True)
+    (root / "compare.json").write_text(json.dumps(
+        {"kind": "compare", "suite": None, "quick": False, "tasks": list(tasks), "groups": [],
+         "arms": list(arms_scores), "seeds": list(range(seeds)), "base": {"total_steps": 40}}))
+    for rule, runs in arms_scores.items():
+        for seed, levels in enumerate(runs):
+            cfg = checks.unchecked(TrainConfig, tasks=tasks, sharing=rule, seed=seed,
+                                   total_steps=20 * len(tasks))
+            metrics = [{"task": t, "task_index": i, "agent_step": s, "total_step": s * 2,
+                        "eval_return": levels[i], "wall_time_s": 1.0}
+                       for s in (5, 10, 15, 20) for i, t in enumerate(tasks)]
+            write_run(root / "runs" / f"{rule}-s{seed}", cfg, metrics, sharing=[])
+    build_compare_report(root)
+    return root / "compare.json"
+
+
+NONE = [(0.5, 0.2), (0.6, 0.3), (0.7, 0.1)]
+FULL = [(0.1, 0.5), (0.2, 0.4), (0.15, 0.45)]  # hurts task A
+CDS = [(0.55, 0.25), (0.65, 0.2), (0.6, 0.3)]
+
+
+def test_merged_verdicts_are_the_reports_own(tmp_path, write_run):
+    whole = json.loads(_compare_dir(tmp_path, write_run, "whole",
+                                    {"none": NONE, "full": FULL, "cds": CDS}).read_text())
+    a = _compare_dir(tmp_path, write_run, "first", {"none": NONE, "full": FULL})
+    b = _compare_dir(tmp_path, write_run, "later", {"cds": CDS})
+    out = tmp_path / "merged.json"
+    merge.main([str(a), str(b), "--out", str(out)])
+    merged = json.loads(out.read_text())
+    want = whole["results"]
+    assert merged["pairs"] == want["pairs"]
+    assert merged["protection"]["full"]["verdict"].startswith("hurts A")  # the design works
+    for rule in ("full", "cds"):
+        assert merged["protection"][rule]["per_task"] == want["protection"][rule]["per_task"]
+        assert merged["protection"][rule]["verdict"] == want["protection"][rule]["verdict"]
+    assert merged["protection"]["full"]["gain_over_full"] is None
+    assert merged["protection"]["cds"]["gain_over_full"]["ci"] == \
+        want["protection"]["cds"]["gain_over_full"]
+    assert np.isclose(merged["arms"]["cds"]["estimate"], want["arms"]["cds"]["auc"]["estimate"])
+
+
+def test_it_refuses_plans_that_differ(tmp_path, write_run, capsys):
+    a = _compare_dir(tmp_path, write_run, "first", {"none": NONE})
+    b = _compare_dir(tmp_path, write_run, "later", {"cds": CDS}, tasks=("A-v0", "C-v0"))
+    with pytest.raises(SystemExit, match="differ in tasks"):
+        merge.main([str(a), str(b)])
