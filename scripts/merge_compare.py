@@ -27,9 +27,9 @@ from otshare.experiments.report.common import N_BOOT, _diff
 from otshare.experiments.report.verdicts import MARGIN, MIN_SEEDS, compare_pair, protects
 from otshare.train.progress import short_task
 
-IGNORED = {"align"}
-"""Settings of a plan's base config that no rule but their own reads (a later version adds them
-with defaults): a difference there does not make two plans different comparisons."""
+IGNORED = {"align", "cds", "ot"}
+"""Settings of a plan's base config that only their own rule reads: each arm is one rule, so a
+difference there does not make two plans different comparisons."""
 
 
 def _load(path: Path) -> dict:
@@ -42,14 +42,33 @@ def _load(path: Path) -> dict:
     return plan
 
 
+def _differences(a, b, default, path: str) -> list[str]:
+    """Where settings ``a`` and ``b`` differ, as dotted paths. A setting that one of them lacks
+    (a later version added it) does not count if the other has it at ``default``, this
+    version's default: the older run had no such setting and behaved as its default does."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        default = default if isinstance(default, dict) else {}
+        out = []
+        for k in sorted(set(a) | set(b)):
+            if k not in a or k not in b:
+                if (a if k in a else b)[k] != default.get(k, object()):
+                    out.append(f"{path}{k}")
+            else:
+                out += _differences(a[k], b[k], default.get(k), f"{path}{k}.")
+        return out
+    return [] if a == b else [path.rstrip(".")]
+
+
 def same_plan(a: dict, b: dict) -> list[str]:
-    """The settings in which plans ``a`` and ``b`` differ (the rule and ``IGNORED`` aside)."""
+    """The settings in which plans ``a`` and ``b`` differ: tasks, groups, seeds and every train
+    setting but the rule's own (``sharing``, ``share_reward``, ``seed``, :data:`IGNORED`)."""
+    from otshare.config import TrainConfig
+    from otshare.experiments.comparison import config_json
+
     diffs = [k for k in ("tasks", "groups", "seeds") if a.get(k) != b.get(k)]
-    ba, bb = a.get("base", {}), b.get("base", {})
     skip = IGNORED | {"sharing", "share_reward", "seed"}
-    diffs += [f"base.{k}" for k in sorted(set(ba) | set(bb)) if k not in skip
-              and ba.get(k) != bb.get(k)]
-    return diffs
+    ba, bb = ({k: v for k, v in p.get("base", {}).items() if k not in skip} for p in (a, b))
+    return diffs + _differences(ba, bb, config_json(TrainConfig()), "base.")
 
 
 def merged_verdicts(aucs: dict[str, np.ndarray], tasks: list[str]) -> dict:

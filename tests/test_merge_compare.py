@@ -69,3 +69,21 @@ def test_it_refuses_plans_that_differ(tmp_path, write_run, capsys):
     b = _compare_dir(tmp_path, write_run, "later", {"cds": CDS}, tasks=("A-v0", "C-v0"))
     with pytest.raises(SystemExit, match="differ in tasks"):
         merge.main([str(a), str(b)])
+
+
+def test_a_setting_added_later_counts_only_if_it_is_off_its_default():
+    from otshare.config import TrainConfig
+    from otshare.experiments.comparison import config_json
+
+    new = {"tasks": ["A-v0"], "seeds": [0], "base": config_json(TrainConfig())}
+    old = json.loads(json.dumps(new))
+    del old["base"]["sac"]["n_step"]  # an older plan, before sac had n_step
+    assert merge.same_plan(old, new) == []
+    new["base"]["sac"]["n_step"] = 3  # a run made with a setting the older version did not have
+    assert merge.same_plan(old, new) == ["base.sac.n_step"]
+    new["base"]["sac"]["n_step"] = old["base"]["sac"]["n_step"] = 1
+    new["base"]["total_steps"] = 7
+    assert merge.same_plan(old, new) == ["base.total_steps"]
+    new["base"]["total_steps"] = old["base"]["total_steps"]
+    new["base"]["sharing"], new["base"]["align"] = "cds", {"floor": 0.5}  # the arm's own
+    assert merge.same_plan(old, new) == []
