@@ -393,6 +393,49 @@ def test_alignment_is_the_cosine_of_the_receivers_critic_gradients_after_its_sel
 
 
 @pytest.mark.slow
+def test_alignments_second_own_batch_is_a_new_draw_of_the_receivers_own_buffer(
+        stub, tmp_path, monkeypatch):
+    # a buffer of 6 distinct transitions per task (the capacity-1 test above cannot tell the
+    # second own batch from the first): D_self's second batch must be another draw from the
+    # receiver's own buffer, and align_self the cosine of the gradients on the two batches
+    rule = stub([1.0, 1.0], needs=frozenset({"alignment"}))
+    seen = {}
+    real_steps = loop.replay_steps
+
+    def with_spy(module):
+        steps = real_steps(module)
+
+        def self_spy(states, batch, key):
+            seen["self"] = jax.device_get(batch)
+            return steps.self_step(states, batch, key)
+
+        def align_spy(states, own, second, shared):
+            seen["align"] = jax.device_get((own, second, shared))
+            return steps.alignment(states, own, second, shared)
+
+        return steps._replace(self_step=self_spy, alignment=align_spy)
+
+    monkeypatch.setattr(loop, "replay_steps", with_spy)
+    config = _config(2)
+    config = dataclasses.replace(config, sac=dataclasses.replace(config.sac, buffer_size=64))
+    before, after = _run(config, tmp_path / "run")
+    (inputs,) = rule.inputs
+    own, second, _ = seen["align"]
+    for field in ("obs", "action", "reward"):  # the self update's own batch
+        np.testing.assert_array_equal(getattr(own, field), getattr(seen["self"], field))
+    for i in range(2):
+        mine = jax.tree.map(lambda x: x[i], own)
+        again = jax.tree.map(lambda x: x[i], second)
+        assert (np.asarray(again.obs)[:, 0] == i).all()  # the receiver's own buffer
+        assert not np.array_equal(np.asarray(again.obs), np.asarray(mine.obs))  # a new draw
+        state = _one_task(before.learners, i)
+        state, _ = sac.update(state, mine, np.ones(B, np.float32), jax.random.key(0))
+        want = _cos(_flat_critic_grad(state, mine), _flat_critic_grad(state, again))
+        assert abs(want - 1.0) > 1e-3  # two different batches: the check can fail
+        assert inputs.align_self[i] == pytest.approx(want, abs=2e-5)
+
+
+@pytest.mark.slow
 def test_oracle_rule_shares_within_declared_groups_only(tmp_path):
     config = dataclasses.replace(_config(4, sharing="none", share_with="all"), sharing="oracle",
                                  groups=("0+2", "1+3"))
