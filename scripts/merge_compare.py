@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from otshare.experiments import aggregate as agg
-from otshare.experiments.report.common import N_BOOT, _diff
-from otshare.experiments.report.verdicts import MARGIN, MIN_SEEDS, compare_pair, protects
+from otshare.experiments.report.common import N_BOOT
+from otshare.experiments.report.compare import pair_of, protection_of
+from otshare.experiments.report.verdicts import MARGIN, MIN_SEEDS
 from otshare.train.progress import short_task
 
 IGNORED = {"align", "cds", "ot"}
@@ -74,27 +75,19 @@ def same_plan(a: dict, b: dict) -> list[str]:
 def merged_verdicts(aucs: dict[str, np.ndarray], tasks: list[str]) -> dict:
     """Each arm's mean AUC [CI], every pair's difference and verdict, and the protection table
     (each rule's per-task AUC minus ``none``'s), from ``aucs``: arm -> (seeds, tasks), the
-    tasks named by ``tasks``."""
+    tasks named by ``tasks``; the report's own functions (``pair_of``, ``protection_of``)."""
     out: dict = {"arms": {}, "pairs": {}, "protection": {}}
     for name, a in aucs.items():
         out["arms"][name] = agg.bootstrap_ci(a, agg.mean, N_BOOT).__dict__
     for x, y in itertools.combinations(aucs, 2):
-        d = _diff(aucs[x], aucs[y])
-        out["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": compare_pair(d, x, y)}
+        d, v = pair_of(aucs[x], aucs[y], x, y)
+        out["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": v}
     if "none" in aucs:
-        base = aucs["none"]
         for name, a in aucs.items():
-            if name == "none":
-                continue
-            per_task = [_diff(a[:, t:t + 1], base[:, t:t + 1]) for t in range(a.shape[1])]
-            verdict, shown = protects(per_task, tasks)
-            gain = None
-            if "full" in aucs and name != "full":
-                g = _diff(a, aucs["full"])
-                gain = {"ci": g.__dict__, "verdict": compare_pair(g, name, "full")}
-            out["protection"][name] = {"per_task": [d.__dict__ for d in per_task],
-                                       "verdict": verdict, "tasks_shown_not_hurt": shown,
-                                       "gain_over_full": gain}
+            if name != "none":
+                full = aucs.get("full") if name != "full" else None
+                out["protection"][name] = protection_of(name, a, aucs["none"], full,
+                                                        tasks).as_json()
     return out
 
 
@@ -137,7 +130,7 @@ def main(argv: list[str] | None = None) -> None:
               + "---|" * (len(tasks) + 4))
         for name, v in res["protection"].items():
             g = v["gain_over_full"]
-            gain = "-" if g is None else f"{_ci(g['ci'])}: {g['verdict']}"
+            gain = "-" if g is None else f"{_ci(g)}: {v['gain_verdict']}"
             print(f"| {name} | " + " | ".join(_ci(d) for d in v["per_task"])
                   + f" | {v['verdict']} | {v['tasks_shown_not_hurt']} of {len(tasks)} | {gain} |")
     if args.out:

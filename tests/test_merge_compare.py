@@ -59,8 +59,9 @@ def test_merged_verdicts_are_the_reports_own(tmp_path, write_run):
         assert merged["protection"][rule]["per_task"] == want["protection"][rule]["per_task"]
         assert merged["protection"][rule]["verdict"] == want["protection"][rule]["verdict"]
     assert merged["protection"]["full"]["gain_over_full"] is None
-    assert merged["protection"]["cds"]["gain_over_full"]["ci"] == \
+    assert merged["protection"]["cds"]["gain_over_full"] == \
         want["protection"]["cds"]["gain_over_full"]
+    assert merged["protection"]["cds"]["gain_verdict"] == "cds > full"
     assert np.isclose(merged["arms"]["cds"]["estimate"], want["arms"]["cds"]["auc"]["estimate"])
 
 

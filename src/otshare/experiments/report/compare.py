@@ -74,9 +74,10 @@ from otshare.experiments.report.weights import (
 from otshare.experiments.sweep import write_record
 from otshare.train.progress import short_task
 
-__all__ = ["CONSTANT_WEIGHT_RULES", "ArmResults", "RunCost", "build_compare_report",
-           "group_matrix", "has_groups", "is_compare_dir", "load_arms", "pair_verdict",
-           "rank_correlation", "run_cost", "weight_matrix", "weight_series"]
+__all__ = ["CONSTANT_WEIGHT_RULES", "ArmResults", "Protection", "RunCost",
+           "build_compare_report", "group_matrix", "has_groups", "is_compare_dir", "load_arms",
+           "pair_of", "pair_verdict", "protection_of", "rank_correlation", "run_cost",
+           "weight_matrix", "weight_series"]
 
 REPORT_FILE = "compare.md"
 FINAL_FRAC = 0.2
@@ -175,10 +176,54 @@ def _diff_or_point(a: np.ndarray, b: np.ndarray, enough: bool) -> agg.CI:
     return agg.CI(float(a.mean() - b.mean()), math.nan, math.nan)
 
 
+def pair_of(x_auc: np.ndarray, y_auc: np.ndarray, x: str, y: str) -> tuple[agg.CI, str]:
+    """The mean AUC of arm ``x`` minus arm ``y``'s (runs x tasks each) with its CI, and the
+    pairwise verdict; the point difference and "not computed" with fewer than
+    :data:`MIN_SEEDS` seeds of either."""
+    seeds = min(len(x_auc), len(y_auc))
+    d = _diff_or_point(x_auc, y_auc, seeds >= MIN_SEEDS)
+    return d, pair_verdict(d, x, y) if seeds >= MIN_SEEDS else not_computed(seeds)
+
+
+@dataclass(frozen=True)
+class Protection:
+    """The protection verdict of one rule (issue 18): per task its AUC minus ``none``'s,
+    the verdict of :func:`~otshare.experiments.report.verdicts.protects`, how many tasks are
+    shown not hurt, and the rule's mean AUC minus ``full``'s with its pairwise verdict (None for
+    ``full`` itself or without a ``full`` arm)."""
+
+    per_task: list[agg.CI]
+    verdict: str
+    tasks_shown_not_hurt: int | None  # None: not computed (too few seeds)
+    gain_over_full: agg.CI | None
+    gain_verdict: str | None
+
+    def as_json(self) -> dict:
+        return {"per_task": [d.__dict__ for d in self.per_task], "verdict": self.verdict,
+                "tasks_shown_not_hurt": self.tasks_shown_not_hurt or 0,
+                "gain_over_full": None if self.gain_over_full is None
+                else self.gain_over_full.__dict__,
+                "gain_verdict": self.gain_verdict}
+
+
+def protection_of(name: str, auc: np.ndarray, none_auc: np.ndarray,
+                  full_auc: np.ndarray | None, tasks: Sequence[str]) -> Protection:
+    """The :class:`Protection` of the arm ``name`` from per-run AUCs (runs x tasks): its own,
+    ``none``'s and ``full``'s (None for ``full`` itself or when there is none); ``tasks`` names
+    the columns. A pure function of the AUCs, so arms run in separate comparisons of one plan
+    (scripts/merge_compare.py) get the report's own verdicts."""
+    seeds = min(len(auc), len(none_auc))
+    enough = seeds >= MIN_SEEDS
+    per_task = [_diff_or_point(auc[:, t:t + 1], none_auc[:, t:t + 1], enough)
+                for t in range(len(tasks))]
+    verdict, shown = protects(per_task, tasks) if enough else (not_computed(seeds), None)
+    gain, gain_verdict = (None, None) if full_auc is None else pair_of(auc, full_auc, name, "full")
+    return Protection(per_task, verdict, shown, gain, gain_verdict)
+
+
 def _protection(doc: _Doc, arms: dict[str, ArmResults], tasks: Sequence[str]) -> dict:
-    """The protection table (issue 18): per rule, every task's AUC minus ``none``'s with its CI,
-    the verdict of :func:`~otshare.experiments.report.verdicts.protects`, and the rule's gain
-    over ``full`` (mean over tasks); its numbers, or {} without a ``none`` arm."""
+    """The protection table (issue 18): :func:`protection_of` for every rule but ``none``,
+    with the gain over ``full`` beside it; its numbers, or {} without a ``none`` arm."""
     base, full = _first_arm(arms, "none"), _first_arm(arms, "full")
     if base is None:
         return {}
@@ -187,22 +232,12 @@ def _protection(doc: _Doc, arms: dict[str, ArmResults], tasks: Sequence[str]) ->
     for a in arms.values():
         if a is base:
             continue
-        enough = min(a.n_seeds, base.n_seeds) >= MIN_SEEDS
-        per_task = [_diff_or_point(a.auc[:, t:t + 1], base.auc[:, t:t + 1], enough)
-                    for t in range(len(tasks))]
-        verdict, shown = protects(per_task, names) if enough else (
-            not_computed(min(a.n_seeds, base.n_seeds)), 0)
-        gain, gain_txt = None, "-"
-        if full is not None and a is not full:
-            both = min(a.n_seeds, full.n_seeds) >= MIN_SEEDS
-            gain = _diff_or_point(a.auc, full.auc, both)
-            gain_txt = (f"{_cell(gain)}: "
-                        f"{compare_pair(gain, a.name, full.name) if both else 'not computed'}")
-        rows.append([a.name] + [_cell(d) for d in per_task]
-                    + [verdict, f"{shown} of {len(tasks)}" if enough else "-", gain_txt])
-        data[a.name] = {"per_task": [d.__dict__ for d in per_task], "verdict": verdict,
-                        "tasks_shown_not_hurt": shown,
-                        "gain_over_full": None if gain is None else gain.__dict__}
+        other = None if full is None or a is full else full.auc
+        p = protection_of(a.name, a.auc, base.auc, other, names)
+        shown = "-" if p.tasks_shown_not_hurt is None else f"{p.tasks_shown_not_hurt} of {len(tasks)}"
+        gain = "-" if p.gain_over_full is None else f"{_cell(p.gain_over_full)}: {p.gain_verdict}"
+        rows.append([a.name] + [_cell(d) for d in p.per_task] + [p.verdict, shown, gain])
+        data[a.name] = p.as_json()
     if rows:
         doc.table(["rule"] + [f"{i}: {n} - none" for i, n in enumerate(names)]
                   + ["protection", "tasks shown not hurt", "AUC - full's [95% CI]"], rows,
@@ -297,13 +332,7 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
     pairs = []
     data["pairs"] = {}
     for x, y in itertools.combinations(list(arms), 2):
-        seeds = min(arms[x].n_seeds, arms[y].n_seeds)
-        if seeds >= MIN_SEEDS:
-            d = _diff(arms[x].auc, arms[y].auc)
-            v = pair_verdict(d, x, y)
-        else:
-            d = agg.CI(float(arms[x].auc.mean() - arms[y].auc.mean()), math.nan, math.nan)
-            v = not_computed(seeds)
+        d, v = pair_of(arms[x].auc, arms[y].auc, x, y)
         pairs.append((f"{x} - {y}", _cell(d), v))
         data["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": v}
     if pairs:
