@@ -2,6 +2,7 @@
 bad inputs; the beyond-the-thesis claims on a synthetic fixture."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,6 +39,10 @@ def test_compare_writes_report_json_and_figures(tiny_compare):
         f"{a}-s{s}" for a in plan["arms"] for s in (0, 1))
     for o in plan["outcomes"]:
         assert o["status"] == "done"
+        # named relative to the comparison's folder, so it can be moved or committed
+        assert not Path(o["run_dir"]).is_absolute() and (out / o["log"]).is_file()
+        assert (out / o["run_dir"] / "metrics.csv").is_file()
+    assert str(out) not in json.dumps(plan["outcomes"])
     text = (out / "compare.md").read_text()
     assert text.startswith("# otshare compare: 2 tasks")
     for rule in ("none", "ot", "oracle", "cds"):

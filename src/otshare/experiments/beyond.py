@@ -31,7 +31,7 @@ from otshare.experiments.comparison import (
     make_plan,
     parse_arms,
 )
-from otshare.experiments.sweep import write_record
+from otshare.experiments.sweep import rebase_outcomes, write_record
 
 __all__ = ["EXPERIMENT", "PLAN", "BeyondSuite", "beyond_specs", "suite_config", "write_plans"]
 
@@ -100,7 +100,9 @@ def write_plans(out: Path, quick: bool, outcomes: list[dict] | None = None,
     for entry in PLAN:
         root = Path(out) / EXPERIMENT / entry.suite
         root.mkdir(parents=True, exist_ok=True)
-        mine = [o for o in outcomes or [] if Path(o["run_dir"]).parent.parent == root.resolve()]
+        # outcomes of the sweep record: paths relative to ``out`` (or absolute, older records)
+        mine = [o for o in rebase_outcomes(outcomes or [], root, out)
+                if Path(o["run_dir"]).parent.parent == Path(".")]
         plan = {**make_plan(suite_config(entry.suite, quick), parse_arms(entry.arms),
                             range(QUICK_SEEDS if quick else entry.seeds), entry.suite, quick),
                 **(extra or {}), "outcomes": mine}

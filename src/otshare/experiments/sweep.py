@@ -14,7 +14,8 @@ both write it through :func:`run_recorded`, which owns the protocol:
    ones resumed, a failed one isolated);
 4. the wall time (this invocation's and the total over invocations), the finish time and the
    outcomes are added, the outcomes merged with the previous ones by run name, and the record
-   is rewritten.
+   is rewritten. An outcome's ``run_dir`` and ``log`` are relative to the record's folder
+   (:func:`rebase_outcomes`), so a record can be moved or committed as it is.
 
 A record is a JSON object: the previous record's keys, updated with this invocation's.
 """
@@ -30,7 +31,7 @@ from pathlib import Path
 from otshare.experiments.runner import RunSpec, outcomes_table, run_all
 
 __all__ = ["SWEEP_FILE", "TIME_FORMAT", "RunOptions", "first_started", "interrupted_invocations",
-           "now", "read_record", "run_recorded", "write_record"]
+           "now", "read_record", "rebase_outcomes", "run_recorded", "write_record"]
 
 SWEEP_FILE = "sweep.json"
 """The record of ``otshare reproduce`` in its sweep directory (a comparison's is
@@ -93,6 +94,21 @@ def interrupted_invocations(previous: dict) -> int:
         1 if previous and previous.get("finished") is None else 0)
 
 
+def rebase_outcomes(rows: Sequence[dict], root: Path, base: Path | None = None) -> list[dict]:
+    """``rows`` (outcomes as plain rows) with their ``run_dir`` and ``log`` relative to ``root``
+    where they lie inside it, so that a record names no folder of the machine it ran on and
+    stays right when its folder is moved or committed. A relative path is taken relative to
+    ``base`` (default ``root``); a path outside ``root`` is kept absolute."""
+    root = Path(root).resolve()
+    base = root if base is None else Path(base).resolve()
+
+    def rebased(p: str) -> str:
+        full = (base / p).resolve()  # an absolute p stays p
+        return str(full.relative_to(root)) if full.is_relative_to(root) else str(full)
+
+    return [{**o, **{k: rebased(o[k]) for k in ("run_dir", "log") if k in o}} for o in rows]
+
+
 def run_recorded(path: Path, previous: dict, record: dict, specs: Sequence[RunSpec],
                  options: RunOptions = RunOptions(), *,
                  before_runs: Callable[[], None] | None = None,
@@ -134,8 +150,11 @@ def run_recorded(path: Path, previous: dict, record: dict, specs: Sequence[RunSp
     if count_invocations:
         record["invocations"] = previous.get("invocations", 0) + 1
     record["finished"] = now()
-    merged = {o["name"]: o for o in previous.get("outcomes", [])}
-    merged.update({o["name"]: o for o in outcomes_table(outcomes)})
+    # the previous record's paths are relative to its folder (or absolute, older records);
+    # this invocation's are as the runner got them, relative to the working directory
+    merged = {o["name"]: o for o in rebase_outcomes(previous.get("outcomes", []), path.parent)}
+    merged.update({o["name"]: o for o in rebase_outcomes(outcomes_table(outcomes), path.parent,
+                                                           Path.cwd())})
     record["outcomes"] = list(merged.values())
     written = {**previous, **record}
     write_record(path, written)
