@@ -78,8 +78,11 @@ def test_actor_and_alpha_loss_by_hand():
 
 
 @pytest.mark.slow
-def test_update_metrics_match_float64_numpy_recomputation():
-    config = sac.SACConfig(alpha=0.3)
+@pytest.mark.parametrize("entropy_backup", [True, False])
+def test_update_metrics_match_float64_numpy_recomputation(entropy_backup):
+    # entropy_backup=False: the critics' target drops -alpha log pi(s') (SACLite); the actor's
+    # and the temperature's losses keep alpha
+    config = sac.SACConfig(alpha=0.3, entropy_backup=entropy_backup)
     state = sac.init(jax.random.key(0), SPEC, config)
     # move the online critics away from the targets so the test sees which is used where
     state = state.replace(qf1_params=jax.tree.map(lambda x: x * 1.5, state.qf1_params))
@@ -93,7 +96,8 @@ def test_update_metrics_match_float64_numpy_recomputation():
                                  qf2_params=state.qf2_target_params)
     q1t, q2t = map(f64, sac.q_values(target_state, batch.next_obs))
     alpha = 0.3
-    v_next = np.sum(probs_next * (np.minimum(q1t, q2t) - alpha * logp_next), axis=1)
+    backup = alpha if entropy_backup else 0.0
+    v_next = np.sum(probs_next * (np.minimum(q1t, q2t) - backup * logp_next), axis=1)
     y = batch.reward + 0.99 * (1 - batch.terminated) * v_next
     q1, q2 = map(f64, sac.q_values(state, batch.obs))
     rows = np.arange(B)

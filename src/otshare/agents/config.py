@@ -118,6 +118,8 @@ class SACConfig:
     """Target entropy as a fraction of log|A| (thesis Table 4.5: 0.4)."""
     target_entropy_nats: float | None = None
     """If set, an absolute target entropy in nats, overriding ``target_entropy_scale``."""
+    entropy_backup: bool = True
+    """Whether the critics' target includes the entropy bonus, -alpha log pi(s'), the soft backup of every SAC (thesis); False: the policy's expected target Q alone (Yu et al. 2022, SACLite; docs/agents.md)."""
     hidden_sizes: tuple[int, ...] = (64, 64)
     """Hidden layer widths of actor and critics."""
     encoder: Encoder = "flat"

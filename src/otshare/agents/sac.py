@@ -345,7 +345,7 @@ def _critic_loss_fn(state: SACState, batch: Batch, weight: jax.Array):
         qf_net.apply(state.qf2_target_params, batch.next_obs),
         batch.reward.astype(jnp.float32),
         batch.terminated.astype(jnp.float32),
-        jnp.exp(state.log_alpha),
+        jnp.exp(state.log_alpha) if config.entropy_backup else 0.0,
         config.gamma if batch.discount is None else batch.discount.astype(jnp.float32),
     )
 
