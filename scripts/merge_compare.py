@@ -10,6 +10,12 @@ on the AUCs: each arm's AUC, the pairwise verdicts and the protection table, com
 report's own functions (the same bootstrap, seed and margin), and writes them as JSON.
 
     python scripts/merge_compare.py A/compare.json B/compare.json --out merged.json
+
+Two plans that differ on purpose in one setting (e.g. two learners on one suite) can be set side
+by side with ``--allow base.sac.entropy_backup --suffix=-lite``: the listed settings may differ,
+and the arms of the second plan (and any later one) are renamed with the suffix, so ``none`` of
+one and ``none-lite`` of the other get a pairwise verdict. The protection table is then taken
+against the first plan's ``none`` and ``full``.
 """
 
 from __future__ import annotations
@@ -99,16 +105,25 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("plans", nargs="+", type=Path, help="compare.json files of one plan")
     p.add_argument("--out", type=Path, help="write the merged numbers here (JSON)")
+    p.add_argument("--allow", action="append", default=[], metavar="SETTING",
+                   help="a setting (as the error names it, e.g. base.sac.entropy_backup) the "
+                        "plans may differ in; repeatable")
+    p.add_argument("--suffix", default="",
+                   help="appended to the arm names of every plan after the first")
     args = p.parse_args(argv)
     plans = [_load(f) for f in args.plans]
+    allowed: set[str] = set()
     for f, other in zip(args.plans[1:], plans[1:]):
         diffs = same_plan(plans[0], other)
+        allowed |= set(diffs) & set(args.allow)
+        diffs = [d for d in diffs if d not in args.allow]
         if diffs:
             sys.exit(f"error: {f} is not the same comparison as {args.plans[0]}: they differ in "
-                     + ", ".join(diffs))
+                     + ", ".join(diffs) + " (--allow SETTING if that difference is the point)")
     aucs: dict[str, np.ndarray] = {}
-    for f, plan in zip(args.plans, plans):
-        for name, arm in plan["results"]["arms"].items():
+    for k, (f, plan) in enumerate(zip(args.plans, plans)):
+        for arm_name, arm in plan["results"]["arms"].items():
+            name = arm_name + (args.suffix if k else "")
             if name in aucs:
                 sys.exit(f"error: arm {name} is in more than one of the plans ({f})")
             a = np.asarray(arm["auc_per_run"], dtype=float)
@@ -135,7 +150,8 @@ def main(argv: list[str] | None = None) -> None:
                   + f" | {v['verdict']} | {v['tasks_shown_not_hurt']} of {len(tasks)} | {gain} |")
     if args.out:
         args.out.write_text(json.dumps({"plans": [str(f) for f in args.plans], "tasks":
-                                        plans[0]["tasks"], **res}, indent=1) + "\n")
+                                        plans[0]["tasks"], "differences": sorted(allowed),
+                                        "suffix": args.suffix, **res}, indent=1) + "\n")
         print(f"\nwrote {args.out}")
 
 

@@ -88,3 +88,25 @@ def test_a_setting_added_later_counts_only_if_it_is_off_its_default():
     new["base"]["total_steps"] = old["base"]["total_steps"]
     new["base"]["sharing"], new["base"]["align"] = "cds", {"floor": 0.5}  # the arm's own
     assert merge.same_plan(old, new) == []
+
+
+def test_an_allowed_difference_sets_two_plans_side_by_side_with_renamed_arms(tmp_path, write_run):
+    from otshare.experiments.report.compare import pair_of
+
+    a = _compare_dir(tmp_path, write_run, "first", {"none": NONE, "full": FULL})
+    b = _compare_dir(tmp_path, write_run, "later", {"none": CDS})
+    plan = json.loads(b.read_text())
+    plan["base"]["total_steps"] = 41  # e.g. another learner setting
+    b.write_text(json.dumps(plan))
+    with pytest.raises(SystemExit, match="differ in base.total_steps"):
+        merge.main([str(a), str(b)])
+    out = tmp_path / "merged.json"
+    merge.main([str(a), str(b), "--allow", "base.total_steps", "--suffix=-b", "--out", str(out)])
+    merged = json.loads(out.read_text())
+    assert merged["differences"] == ["base.total_steps"] and set(merged["arms"]) == {
+        "none", "full", "none-b"}
+    d, v = pair_of(np.array(NONE), np.array(CDS), "none", "none-b")
+    assert merged["pairs"]["none - none-b"] == {"ci": d.__dict__, "verdict": v}
+    # the protection table is against the first plan's none
+    assert merged["protection"]["none-b"]["per_task"][1]["estimate"] == pytest.approx(
+        np.mean([c[1] - n[1] for c, n in zip(CDS, NONE)]))
