@@ -3,8 +3,9 @@ Q-values for every action, the policy's probabilities and the temperature.
 
     python scripts/probe_sac.py RUN_DIR TASK_INDEX [--steps 12] [--episode 0]
 
-The episode starts from the run's own evaluation seed for that episode and follows the action
-with the highest min(Q1, Q2), so it shows what the critics prefer where the policy goes wrong
+The episode starts from the run's own evaluation seed for that episode and follows the policy's
+most probable action (as a greedy evaluation does), or with ``--follow q`` the action with the
+highest min(Q1, Q2); so it shows what the critics prefer where the policy goes wrong
 (docs/agents.md: why the rooms' SAC collapses).
 """
 
@@ -21,6 +22,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("task", type=int)
     p.add_argument("--steps", type=int, default=12)
     p.add_argument("--episode", type=int, default=0)
+    p.add_argument("--follow", choices=("policy", "q"), default="policy")
     args = p.parse_args(argv)
 
     import jax
@@ -48,8 +50,9 @@ def main(argv: list[str] | None = None) -> None:
         x = jnp.asarray(obs)[None]
         probs, _ = sac.policy(state, x)
         q1, q2 = (np.asarray(q)[0] for q in sac.q_values(state, x))
-        a = int(np.argmax(np.minimum(q1, q2)))
-        print(f"{t:3d} Q1 {q1.round(4)} Q2 {q2.round(4)} pi {np.asarray(probs)[0].round(3)} "
+        pi = np.asarray(probs)[0]
+        a = int(np.argmax(pi if args.follow == "policy" else np.minimum(q1, q2)))
+        print(f"{t:3d} Q1 {q1.round(4)} Q2 {q2.round(4)} pi {pi.round(3)} "
               f"-> action {a}")
         obs, r, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
