@@ -207,17 +207,20 @@ class Protection:
 
 
 def protection_of(name: str, auc: np.ndarray, none_auc: np.ndarray,
-                  full_auc: np.ndarray | None, tasks: Sequence[str]) -> Protection:
+                  full_auc: np.ndarray | None, tasks: Sequence[str],
+                  full_name: str = "full") -> Protection:
     """The :class:`Protection` of the arm ``name`` from per-run AUCs (runs x tasks): its own,
-    ``none``'s and ``full``'s (None for ``full`` itself or when there is none); ``tasks`` names
-    the columns. A pure function of the AUCs, so arms run in separate comparisons of one plan
-    (scripts/merge_compare.py) get the report's own verdicts."""
+    ``none``'s and ``full``'s (None for ``full`` itself or when there is none; the arm called
+    ``full_name``); ``tasks`` names the columns. A pure function of the AUCs, so arms run in
+    separate comparisons of one plan (scripts/merge_compare.py) get the report's own
+    verdicts."""
     seeds = min(len(auc), len(none_auc))
     enough = seeds >= MIN_SEEDS
     per_task = [_diff_or_point(auc[:, t:t + 1], none_auc[:, t:t + 1], enough)
                 for t in range(len(tasks))]
     verdict, shown = protects(per_task, tasks) if enough else (not_computed(seeds), None)
-    gain, gain_verdict = (None, None) if full_auc is None else pair_of(auc, full_auc, name, "full")
+    gain, gain_verdict = ((None, None) if full_auc is None
+                          else pair_of(auc, full_auc, name, full_name))
     return Protection(per_task, verdict, shown, gain, gain_verdict)
 
 
@@ -233,9 +236,12 @@ def _protection(doc: _Doc, arms: dict[str, ArmResults], tasks: Sequence[str]) ->
         if a is base:
             continue
         other = None if full is None or a is full else full.auc
-        p = protection_of(a.name, a.auc, base.auc, other, names)
-        shown = "-" if p.tasks_shown_not_hurt is None else f"{p.tasks_shown_not_hurt} of {len(tasks)}"
-        gain = "-" if p.gain_over_full is None else f"{_cell(p.gain_over_full)}: {p.gain_verdict}"
+        p = protection_of(a.name, a.auc, base.auc, other, names,
+                          full.name if full is not None else "full")
+        shown = ("-" if p.tasks_shown_not_hurt is None
+                 else f"{p.tasks_shown_not_hurt} of {len(tasks)}")
+        gain = ("-" if p.gain_over_full is None
+                else f"{_cell(p.gain_over_full)}: {p.gain_verdict}")
         rows.append([a.name] + [_cell(d) for d in p.per_task] + [p.verdict, shown, gain])
         data[a.name] = p.as_json()
     if rows:
