@@ -12,7 +12,6 @@ highest min(Q1, Q2); so it shows what the critics prefer where the policy goes w
 from __future__ import annotations
 
 import argparse
-import pickle
 from pathlib import Path
 
 
@@ -25,22 +24,17 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--follow", choices=("policy", "q"), default="policy")
     args = p.parse_args(argv)
 
-    import jax
     import jax.numpy as jnp
     import numpy as np
 
     from otshare.agents import sac
     from otshare.envs import make_env
     from otshare.seeds import eval_seed
-    from otshare.train.run_dir import RunPaths, read_run_config
+    from otshare.train.policy import load_learner_state
 
-    paths = RunPaths(args.run)
-    cfg = read_run_config(paths)
+    cfg, state = load_learner_state(args.run, args.task)
     if cfg.algo != "sac":
         raise SystemExit(f"error: {args.run} is a {cfg.algo} run; this probe reads SAC critics")
-    with paths.checkpoint.open("rb") as fh:
-        learners = pickle.load(fh)["learners"]
-    state = jax.tree.map(lambda x: jnp.asarray(x[args.task]), learners)
     print(f"alpha {float(jnp.exp(state.log_alpha)):.4f}, updates {int(state.step)}, "
           f"gamma {cfg.sac.gamma}")
     spec = cfg.task_specs[args.task]

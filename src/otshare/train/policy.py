@@ -17,7 +17,31 @@ import numpy as np
 from otshare.agents.registry import learner_of
 from otshare.train.run_dir import RunPaths, read_run_config
 
-__all__ = ["load_policy"]
+__all__ = ["load_learner_state", "load_policy"]
+
+
+def load_learner_state(run_dir: Path, task_index: int):
+    """``(config, state)``: the run's config and the learner state of agent ``task_index``, from
+    the last checkpoint of a replay learner's run (the stacked learners, this agent's slice) or
+    the task's own file of a rollout learner's. ``FileNotFoundError`` / ``ValueError`` naming
+    what is missing."""
+    paths = RunPaths(Path(run_dir))
+    if not paths.config.is_file():
+        raise FileNotFoundError(f"{paths.root} is not a run directory (no config.json)")
+    config = read_run_config(paths)
+    if not 0 <= task_index < len(config.tasks):
+        raise ValueError(f"task_index must be in 0..{len(config.tasks) - 1}, got {task_index}")
+    if learner_of(config).kind == "rollout":  # each task's state in a file of its own
+        path = paths.learner_state(task_index)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} is missing: the run has not finished this task")
+        with path.open("rb") as fh:
+            return config, jax.tree.map(jnp.asarray, pickle.load(fh))
+    if not paths.checkpoint.is_file():  # the stacked learners of the last checkpoint
+        raise FileNotFoundError(f"{paths.checkpoint} is missing: no evaluation was reached")
+    with paths.checkpoint.open("rb") as fh:
+        learners = pickle.load(fh)["learners"]
+    return config, jax.tree.map(lambda x: jnp.asarray(x[task_index]), learners)
 
 
 def load_policy(
@@ -35,28 +59,10 @@ def load_policy(
     wrappers) is accepted too: its ``"image"`` is used. Its actions are the run's: the OTShare
     rooms' three navigation actions are MiniGrid's actions 0, 1, 2, so they can drive a raw env.
     """
-    paths = RunPaths(Path(run_dir))
-    if not paths.config.is_file():
-        raise FileNotFoundError(f"{paths.root} is not a run directory (no config.json)")
-    config = read_run_config(paths)
-    if not 0 <= task_index < len(config.tasks):
-        raise ValueError(f"task_index must be in 0..{len(config.tasks) - 1}, got {task_index}")
+    config, state = load_learner_state(run_dir, task_index)
     key = [jax.random.PRNGKey(seed)]
     greedy_flag = jnp.asarray(greedy)
-    learner = learner_of(config)
-    module = learner.load()
-    if learner.kind == "rollout":  # each task's state in a file of its own
-        path = paths.learner_state(task_index)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path} is missing: the run has not finished this task")
-        with path.open("rb") as fh:
-            state = jax.tree.map(jnp.asarray, pickle.load(fh))
-    else:  # the stacked learners of the last checkpoint
-        if not paths.checkpoint.is_file():
-            raise FileNotFoundError(f"{paths.checkpoint} is missing: no evaluation was reached")
-        with paths.checkpoint.open("rb") as fh:
-            learners = pickle.load(fh)["learners"]
-        state = jax.tree.map(lambda x: jnp.asarray(x[task_index]), learners)
+    module = learner_of(config).load()
 
     def act(obs, key_):
         return module.act(state, jnp.asarray(obs), key_, greedy_flag)
