@@ -70,6 +70,11 @@ def test_actor_and_alpha_loss_by_hand():
     per1 = -3.0
     np.testing.assert_allclose(sac.actor_loss(probs, log_probs, q1, q2, alpha, weight),
                                (2.0 * per0 + 1.0 * per1) / 2, rtol=1e-6)
+    # actor_q="mean": the average of the critics, [0.5, 0.5, 2], [3.5, 0.5, 0.5]
+    mean0 = -alpha * h0 - (0.5 * 0.5 + 0.25 * 0.5 + 0.25 * 2.0)
+    mean1 = -3.5
+    np.testing.assert_allclose(sac.actor_loss(probs, log_probs, q1, q2, alpha, weight, "mean"),
+                               (2.0 * mean0 + 1.0 * mean1) / 2, rtol=1e-6)
     # alpha loss = mean_i w_i alpha (H_i - target)
     tgt = 0.4 * math.log(3)
     expected = (2.0 * alpha * (h0 - tgt) + 1.0 * alpha * (0.0 - tgt)) / 2
@@ -127,8 +132,9 @@ def _adam_step64(params, grads, adam_state, lr, eps, b1=0.9, b2=0.999):
 
 
 @pytest.mark.slow
-def test_actor_step_matches_float64_recomputation_against_the_updated_critics():
-    config = sac.SACConfig(alpha=0.3)
+@pytest.mark.parametrize("actor_q", ["min", "mean"])
+def test_actor_step_matches_float64_recomputation_against_the_updated_critics(actor_q):
+    config = sac.SACConfig(alpha=0.3, actor_q=actor_q)
     state = sac.init(jax.random.key(0), SPEC, config)
     # a first update, so that Adam's moments are not fresh (a first Adam step is ~lr * sign(g),
     # which would hide most of the gradient)
@@ -140,7 +146,7 @@ def test_actor_step_matches_float64_recomputation_against_the_updated_critics():
 
     def expected(critics):
         q1, q2 = (np.asarray(q, np.float64) for q in sac.q_values(critics, batch.obs))
-        min_q = np.minimum(q1, q2)
+        min_q = np.minimum(q1, q2) if actor_q == "min" else (q1 + q2) / 2
         with jax.enable_x64(True):
             def loss(actor_params):
                 probs, logp = sac.policy(state.replace(actor_params=actor_params), batch.obs)

@@ -12,9 +12,10 @@ from typing import Literal
 
 from otshare import checks
 
-__all__ = ["DQNConfig", "Encoder", "PPOConfig", "SACConfig", "updates_due"]
+__all__ = ["ActorQ", "DQNConfig", "Encoder", "PPOConfig", "SACConfig", "updates_due"]
 
 Encoder = Literal["flat", "conv"]
+ActorQ = Literal["min", "mean"]
 
 
 def updates_due(hp, before: int, after: int) -> int:
@@ -120,6 +121,8 @@ class SACConfig:
     """If set, an absolute target entropy in nats, overriding ``target_entropy_scale``."""
     entropy_backup: bool = True
     """Whether the critics' target includes the entropy bonus, -alpha log pi(s'), the soft backup of every SAC (thesis); False: the policy's expected target Q alone (Yu et al. 2022, SACLite; docs/agents.md)."""
+    actor_q: ActorQ = "min"
+    """Which value of the twin critics the actor's loss uses: 'min', the minimum of the two (every SAC; thesis), or 'mean', their average (Zhou et al. 2022; docs/agents.md)."""
     hidden_sizes: tuple[int, ...] = (64, 64)
     """Hidden layer widths of actor and critics."""
     encoder: Encoder = "flat"
@@ -128,6 +131,8 @@ class SACConfig:
     def __post_init__(self) -> None:
         if not checks.active():  # parsing the command line: checked once parsed
             return
+        if self.actor_q not in ("min", "mean"):
+            raise ValueError(f"SACConfig.actor_q must be 'min' or 'mean', got {self.actor_q!r}")
         _positive(self, ("buffer_size", "batch_size", "update_frequency", "gradient_steps",
                          "num_envs", "n_step", "q_lr", "policy_lr", "alpha_lr", "adam_eps",
                          "target_network_frequency", "alpha"))

@@ -14,7 +14,9 @@ learner needs no reparameterisation and no sampling inside the update:
     L_\\alpha &= \\frac1B \\sum_i w_i \\sum_a \\pi(a|s_i)\\big[-\\alpha
           (\\log \\pi(a|s_i) + \\bar H)\\big], \\qquad \\alpha = e^{\\log\\alpha}
 
-with ``d`` the *terminated* flag (a time-limit truncation still bootstraps), ``\\bar Q_k`` the
+(``SACConfig.actor_q="mean"`` puts ``(Q_1 + Q_2) / 2`` in the actor's loss in place of
+``min_k Q_k``; ``entropy_backup=False`` drops ``- alpha log pi`` from ``y``), with ``d`` the
+*terminated* flag (a time-limit truncation still bootstraps), ``\\bar Q_k`` the
 Polyak-averaged targets (``target <- (1 - tau) target + tau online``; the thesis's "Polyak 0.95" is
 ``tau = 0.05``) and ``\\bar H`` the target entropy. ``w`` is the per-sample weight of the batch
 (thesis Algorithm 6: 1 for the agent's own batch, the sharing rule's weight for a shared one).
@@ -233,11 +235,15 @@ def actor_loss(
     q2: jax.Array,
     alpha: jax.Array | float,
     weight: jax.Array,
+    combine: str = "min",
 ) -> jax.Array:
     """Weighted discrete-SAC policy loss; critics and alpha are constants here.
 
     .. math:: L_\\pi = \\frac1B \\sum_i w_i \\sum_a \\pi(a|s_i)[\\alpha \\log \\pi(a|s_i)
               - \\min(Q_1, Q_2)(s_i, a)]
+
+    with ``(Q_1 + Q_2) / 2`` in place of the minimum when ``combine="mean"``
+    (``SACConfig.actor_q``).
 
     Parameters
     ----------
@@ -245,14 +251,17 @@ def actor_loss(
     q1, q2 : array, shape (B, A)
     alpha : scalar
     weight : array, shape (B,)
+    combine : {"min", "mean"}
+        How the twin critics are combined.
 
     Returns
     -------
     scalar
     """
-    min_q = jax.lax.stop_gradient(jnp.minimum(q1, q2))
+    q = jnp.minimum(q1, q2) if combine == "min" else 0.5 * (q1 + q2)
+    q = jax.lax.stop_gradient(q)
     alpha = jax.lax.stop_gradient(alpha)
-    per_sample = jnp.sum(probs * (alpha * log_probs - min_q), axis=-1)
+    per_sample = jnp.sum(probs * (alpha * log_probs - q), axis=-1)
     return jnp.mean(weight * per_sample)
 
 
@@ -419,7 +428,8 @@ def update_body(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array
     def pi_loss_fn(actor_params):
         logits = actor_net.apply(actor_params, batch.obs)
         probs, log_probs = jax.nn.softmax(logits), jax.nn.log_softmax(logits)
-        return actor_loss(probs, log_probs, q1_s, q2_s, alpha, weight), (probs, log_probs)
+        return (actor_loss(probs, log_probs, q1_s, q2_s, alpha, weight, config.actor_q),
+                (probs, log_probs))
 
     (pi_loss, (probs, log_probs)), actor_grads = jax.value_and_grad(pi_loss_fn, has_aux=True)(
         state.actor_params
