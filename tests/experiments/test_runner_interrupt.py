@@ -1,5 +1,6 @@
 """Ctrl-C on a sweep stops its workers at once; the next invocation resumes their runs."""
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -52,3 +53,29 @@ def test_ctrl_c_stops_the_workers_at_once(tmp_path):
     assert stopped < 10, f"the sweep took {stopped:.1f} s to stop"
     assert not any((tmp_path / f"r{i}" / "done.json").exists() for i in range(4))
     assert not any((tmp_path / f"r{i}" / "metrics.csv").exists() for i in (2, 3))
+
+
+@pytest.mark.slow
+def test_sigterm_to_the_sweep_alone_stops_its_workers(tmp_path):
+    # `kill PID` signals the sweep only, not its workers. Left at its default, SIGTERM ended the
+    # sweep and its workers went on training, orphaned, in the run folders a next invocation
+    # resumes (seen 2026-12-18: two orphans finished three more runs of a stopped comparison)
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path)],
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
+    try:
+        metrics = [tmp_path / f"r{i}" / "metrics.csv" for i in range(2)]
+        deadline = time.time() + 120
+        while not all(m.exists() for m in metrics) and time.time() < deadline:
+            time.sleep(0.2)
+        assert all(m.exists() for m in metrics), "the workers wrote no metrics within 120 s"
+        proc.send_signal(signal.SIGTERM)  # the sweep's own process, not its group
+        proc.wait(timeout=30)
+        sizes = [m.stat().st_size for m in metrics]
+        time.sleep(3)
+        assert [m.stat().st_size for m in metrics] == sizes  # no worker still writing
+    finally:  # the group holds the workers even if the sweep is gone
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert not any((tmp_path / f"r{i}" / "done.json").exists() for i in range(4))

@@ -370,8 +370,7 @@ def run_all(
 
 def _run_local(specs: list[RunSpec], index: list[int], workers: int | None, address):
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
+    from concurrent.futures import ProcessPoolExecutor
 
     n = min(workers or os.cpu_count() or 1, len(specs))
     env = SINGLE_THREAD_ENV if n > 1 else {}
@@ -385,10 +384,20 @@ def _run_local(specs: list[RunSpec], index: list[int], workers: int | None, addr
         queue = ctx.Queue()
         for c in cpus:
             queue.put(c)
-    with _environ(env):
-        pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_worker,
-                                   initargs=(env, queue))
-        futures = {pool.submit(run_one, *p, env): k for k, p in enumerate(payloads)}
+    with _sigterm_as_interrupt():
+        with _environ(env):
+            pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_worker,
+                                       initargs=(env, queue))
+            futures = {pool.submit(run_one, *p, env): k for k, p in enumerate(payloads)}
+        yield from _collect(pool, futures, specs, payloads, index)
+
+
+def _collect(pool, futures, specs, payloads, index):
+    """Yield ``(index, outcome)`` as the pool's runs finish; on Ctrl-C (or SIGTERM, see
+    :func:`_sigterm_as_interrupt`) or an error here, stop the workers at once."""
+    from concurrent.futures import as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
     try:
         for fut in as_completed(futures):
             k = futures[fut]
@@ -404,6 +413,29 @@ def _run_local(specs: list[RunSpec], index: list[int], workers: int | None, addr
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """While the block runs, SIGTERM (``kill PID``) raises ``KeyboardInterrupt`` as Ctrl-C does,
+    so that the workers are stopped with the sweep. Left at its default, SIGTERM ends the sweep
+    at once and its workers go on training, orphaned, in the run folders the next invocation
+    resumes. Only the main thread can set a handler; elsewhere the block runs unchanged."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _stop_workers(pool) -> None:
