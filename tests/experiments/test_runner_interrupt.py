@@ -25,20 +25,30 @@ run_all([RunSpec(f"r{i}", cfg, out / f"r{i}") for i in range(4)], workers=2, pro
 """
 
 
+def _sweep_with_two_training_workers(tmp_path):
+    """Start the sweep of :data:`SCRIPT` in its own process group and wait until both workers
+    write metrics; ``(process, the two metrics files)``."""
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path)],
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
+    metrics = [tmp_path / f"r{i}" / "metrics.csv" for i in range(2)]
+    deadline = time.time() + 300  # starting two JAX workers takes minutes on a loaded machine
+    while not all(m.exists() for m in metrics) and time.time() < deadline:
+        time.sleep(0.2)  # both workers are training
+    if not all(m.exists() for m in metrics):
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        pytest.fail("the workers wrote no metrics within 300 s")
+    return proc, metrics
+
+
 @pytest.mark.slow
 def test_ctrl_c_stops_the_workers_at_once(tmp_path):
     # a terminal's Ctrl-C signals the whole process group: the sweep and its workers. With more
     # runs than workers, a worker whose run was interrupted takes the next queued run (the pool
     # catches the worker's KeyboardInterrupt), and the sweep used to wait for it
-    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path)],
-                            start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT)
+    proc, metrics = _sweep_with_two_training_workers(tmp_path)
     try:
-        metrics = [tmp_path / f"r{i}" / "metrics.csv" for i in range(2)]
-        deadline = time.time() + 120
-        while not all(m.exists() for m in metrics) and time.time() < deadline:
-            time.sleep(0.2)  # both workers are training
-        assert all(m.exists() for m in metrics), "the workers wrote no metrics within 120 s"
         t0 = time.perf_counter()
         os.killpg(proc.pid, signal.SIGINT)
         proc.wait(timeout=30)
@@ -60,15 +70,8 @@ def test_sigterm_to_the_sweep_alone_stops_its_workers(tmp_path):
     # `kill PID` signals the sweep only, not its workers. Left at its default, SIGTERM ended the
     # sweep and its workers went on training, orphaned, in the run folders a next invocation
     # resumes (seen 2026-12-18: two orphans finished three more runs of a stopped comparison)
-    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path)],
-                            start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT)
+    proc, metrics = _sweep_with_two_training_workers(tmp_path)
     try:
-        metrics = [tmp_path / f"r{i}" / "metrics.csv" for i in range(2)]
-        deadline = time.time() + 120
-        while not all(m.exists() for m in metrics) and time.time() < deadline:
-            time.sleep(0.2)
-        assert all(m.exists() for m in metrics), "the workers wrote no metrics within 120 s"
         proc.send_signal(signal.SIGTERM)  # the sweep's own process, not its group
         proc.wait(timeout=30)
         sizes = [m.stat().st_size for m in metrics]
