@@ -210,10 +210,18 @@ def test_the_command_line_starts_without_the_heavy_libraries(otshare):
 def test_readme_main_command_in_a_fresh_folder(tmp_path):
     # the README's main command, as a new user runs it, from a folder of their own
     env = dict(os.environ)
-    proc = subprocess.run(["bash", str(ROOT / "scripts" / "run.sh")], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=900, env=env)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    out = proc.stdout
+    # in its own process group, so that a timeout stops the comparison's workers too (killing
+    # only bash left them training, orphaned, for the rest of the test session)
+    proc = subprocess.Popen(["bash", str(ROOT / "scripts" / "run.sh")], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=900)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail("the main command took more than 900 s")
+    assert proc.returncode == 0, err[-3000:]
     for rule in ("none", "full", "ot"):
         assert any(line.split("│")[1].strip() == rule for line in out.splitlines()
                    if line.count("│") >= 4), out
