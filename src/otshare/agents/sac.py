@@ -54,7 +54,7 @@ import optax
 from flax import struct
 
 from otshare.agents.batch import Batch, check_batch
-from otshare.agents.config import SACConfig
+from otshare.agents.config import ActorQ, SACConfig
 from otshare.agents.networks import (
     EnvSpec,
     ObsNetwork,
@@ -235,7 +235,7 @@ def actor_loss(
     q2: jax.Array,
     alpha: jax.Array | float,
     weight: jax.Array,
-    combine: str = "min",
+    combine: ActorQ = "min",
 ) -> jax.Array:
     """Weighted discrete-SAC policy loss; critics and alpha are constants here.
 
