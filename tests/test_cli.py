@@ -56,3 +56,16 @@ def test_show_task_unknown_id_lists_the_registered_ones(otshare):
     out = otshare("show-task", "OTShare/Nope-v0")
     assert out.returncode == 2 and "OTShare/Room-Left-v0" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("command", ["train", "compare"])
+def test_learner_help_names_every_learner_setting(command, otshare):
+    from otshare.agents.settings import LEARNER_SETTINGS
+
+    out = otshare(command, "--help")
+    assert out.returncode == 0, out.stderr
+    block = " ".join(out.stdout.split())  # the help wraps its lines
+    start = block.index("--learner")
+    text = block[start:start + 600]
+    missing = [name for name in LEARNER_SETTINGS if name not in text]
+    assert not missing, f"--learner help of {command} does not name {missing}"

@@ -27,7 +27,7 @@ def test_a_setting_of_a_learner_that_trains_alone_shares_nothing():
 
 
 def test_the_sac_view_keeps_the_sac_settings_only():
-    assert set(SAC_SETTINGS) == {"thesis", "minigrid-nstep"}
+    assert set(SAC_SETTINGS) == {"thesis", "sac-stable", "minigrid-nstep"}
     assert sac_setting("thesis") == SACConfig()
     with pytest.raises(ValueError, match="'dqn' is a dqn setting, not a SAC one"):
         sac_setting("dqn")

@@ -42,6 +42,28 @@ def test_the_stock_minigrid_suites_train_with_minigrid_dqn_in_whole_rounds():
         assert small.eval_every == 2_496 and small.agent_steps == 25_000
 
 
+@pytest.mark.parametrize("name", ["rooms", "families", "conflict", "swap", "sizes"])
+def test_the_own_room_suites_learn_with_sac_stable(name):
+    import dataclasses
+
+    from otshare.agents.config import SACConfig
+
+    config = get_suite(name).train_config()
+    assert get_suite(name).learner == "sac-stable"
+    # Table 4.5 but for the two stability changes (docs/results/stability-2026-12-18)
+    assert config.algo == "sac" and not config.sac.entropy_backup
+    assert config.sac.n_step == 3
+    assert dataclasses.replace(config.sac, entropy_backup=True, n_step=1) == SACConfig()
+
+
+def test_the_beyond_experiment_keeps_its_own_suites_on_thesis():
+    from otshare.agents.config import SACConfig
+    from otshare.experiments.beyond import suite_config
+
+    for name in ("families", "conflict"):  # as run on 12-15, before sac-stable
+        assert suite_config(name).sac == SACConfig()
+
+
 def test_the_beyond_experiment_keeps_mt3_as_its_plan_fixed_it():
     from otshare.experiments.beyond import suite_config
 

@@ -6,6 +6,10 @@ name                what
 ==================  ==========================================================================
 ``thesis``          thesis Table 4.5 (one-step targets, 10k buffer, 400 random steps); every
                     thesis experiment uses it
+``sac-stable``      Table 4.5 without the entropy bonus in the critics' target (SACLite) and
+                    with 3-step returns: the learner of otshare's own suites (``rooms``, the main job's, and
+                    ``families``, ``conflict``, ``swap``, ``sizes``), which does not collapse
+                    once a room is solved (docs/results/stability-2026-12-18)
 ``minigrid-dqn``    for MiniGrid's stock tasks (the ``mt3``/``mt5`` suites): double/dueling
                     3-step DQN on MOORE's small CNN, 8 envs per task, an update every 4th env
                     step, 5000 random steps, epsilon over 15k updates (60k steps per task)
@@ -57,6 +61,7 @@ class LearnerSetting:
 
 LEARNER_SETTINGS: dict[str, LearnerSetting] = {
     "thesis": LearnerSetting("sac", SACConfig()),
+    "sac-stable": LearnerSetting("sac", SACConfig(entropy_backup=False, n_step=3)),
     "minigrid-nstep": LearnerSetting(
         "sac", SACConfig(n_step=5, buffer_size=100_000, learning_starts=5_000)),
     "dqn": LearnerSetting("dqn", DQNConfig()),

@@ -53,8 +53,11 @@ PLAN: tuple[BeyondSuite, ...] = (
     # fixed before its runs (docs/beyond.md): MT3 at 40k with minigrid-nstep, the suite's then;
     # the suite has since moved to minigrid-dqn at 200k (docs/results/mt3-*)
     BeyondSuite("mt3", "none,full,ot,cds", learner="minigrid-nstep", steps_per_task=40_000),
-    BeyondSuite("families", "none,full,ot,cds,oracle"),
-    BeyondSuite("conflict", "none,full,ot,cds,full+relabel,ot+relabel,full+zero"),
+    # families and conflict: with thesis, their learner when the plan was fixed; the suites have
+    # since moved to sac-stable (docs/results/stability-2026-12-18)
+    BeyondSuite("families", "none,full,ot,cds,oracle", learner="thesis"),
+    BeyondSuite("conflict", "none,full,ot,cds,full+relabel,ot+relabel,full+zero",
+                learner="thesis"),
 )
 QUICK_SEEDS = 2
 EVAL_POINTS, QUICK_EVAL_POINTS = 20, 10

@@ -31,6 +31,10 @@ The held-out suites were defined (2026-12-17) before any rule was run on them, f
 the design suites (``families``, ``conflict``, ``rooms``) do not hold (other room sizes, the green
 target among two goals, the bottom-left corner), so that a rule designed and tuned on those is
 judged on tasks it never saw (docs/protection.md).
+
+The five suites of otshare's own rooms learn with ``sac-stable`` (since 2026-12-18; before, with
+``thesis``, which collapses on them once a room is solved: docs/results/stability-2026-12-18).
+Pass ``--learner thesis`` to compare on them with Table 4.5's SAC.
 """
 
 from __future__ import annotations
@@ -104,23 +108,23 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
     Suite("families", ("OTShare/EmptyRoom-TopLeft-v0", "OTShare/EmptyRoom-TopLeft-v0:size=8",
                        f"{_MC}:n_goals=2,target_color=red,size=7",
                        f"{_MC}:n_goals=2,target_color=red,size=8"),
-          ("0+1", "2+3"), "thesis", 15_000,
+          ("0+1", "2+3"), "sac-stable", 15_000,
           "two families with known structure: green-goal corner rooms, red-target colour rooms",
           "otshare (built from the thesis's rooms)"),
     Suite("conflict", tuple(f"{_MC}:n_goals=3,target_color={c}" for c in ("red", "green", "blue")),
-          (), "thesis", 20_000,
+          (), "sac-stable", 20_000,
           "same observations, conflicting rewards: one room, three target colours",
           "otshare (the thesis's multi-colour room, Sec. 4.2.2)"),
-    Suite("rooms", ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"), (), "thesis", 1_500,
+    Suite("rooms", ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"), (), "sac-stable", 1_500,
           "the thesis's left and right rooms at a small budget",
           "thesis Sec. 4.2.1"),
     Suite("swap", tuple(f"{_MC}:n_goals=2,target_color={c},size={n}"
                         for c in ("red", "green") for n in (9, 10)),
-          ("0+1", "2+3"), "thesis", 15_000,
+          ("0+1", "2+3"), "sac-stable", 15_000,
           "held out: same observations, swapped targets across two families of colour rooms",
           "otshare (held-out suite of issue 18, defined before any run on it)"),
     Suite("sizes", tuple(f"OTShare/EmptyRoom-BottomLeft-v0:size={n}" for n in (7, 8, 9)),
-          ("0+1+2",), "thesis", 15_000,
+          ("0+1+2",), "sac-stable", 15_000,
           "held out: one empty-room task at three sizes, where sharing should help",
           "otshare (held-out suite of issue 18, defined before any run on it)"),
 )}
