@@ -72,3 +72,81 @@ def test_unknown_encoder_raises():
     spec = spec_from_spaces(IMAGE, gym.spaces.Discrete(3))
     with pytest.raises(ValueError, match="encoder"):
         make_network(spec, 3, encoder="resnet")
+
+
+class _FlaxConvEncoder:
+    """The reference: the same encoder with flax's own ``nn.Conv`` and ``nn.max_pool``."""
+
+    @staticmethod
+    def module():
+        import flax.linen as nn
+
+        class Ref(nn.Module):
+            @nn.compact
+            def __call__(self, x):
+                x = nn.relu(nn.Conv(16, (2, 2), padding="VALID")(x))
+                x = nn.max_pool(x, (2, 2), strides=(2, 2))
+                x = nn.relu(nn.Conv(32, (2, 2), padding="VALID")(x))
+                x = nn.relu(nn.Conv(64, (2, 2), padding="VALID")(x))
+                return x.reshape(x.shape[:-3] + (-1,))
+
+        return Ref()
+
+
+def _minigrid_like_images(n: int, seed: int = 0) -> np.ndarray:
+    """Scaled images with the repeated cells of a MiniGrid view (walls, floor), so that the
+    max-pool sees ties of equal patches, and random cells among them."""
+    rng = np.random.default_rng(seed)
+    cells = rng.random((4, 3)).astype(np.float32)
+    return cells[rng.integers(0, 4, size=(n, 7, 7))]
+
+
+def test_conv_encoder_equals_flax_conv_in_params_outputs_and_gradients():
+    from otshare.agents.networks import ConvEncoder
+
+    x = jnp.asarray(_minigrid_like_images(32))
+    ours, ref = ConvEncoder(), _FlaxConvEncoder.module()
+    params = ours.init(jax.random.key(3), x)
+    ref_params = ref.init(jax.random.key(3), x)
+    # the same tree, the same initial values: checkpoints of either load in the other
+    assert jax.tree.structure(params) == jax.tree.structure(ref_params)
+    for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(ref_params)):
+        np.testing.assert_array_equal(a, b)
+    # trained-looking params: nonzero biases, so that the ReLUs cut somewhere
+    params = jax.tree.map(lambda p: p + 0.1 * jax.random.normal(jax.random.key(4), p.shape), params)
+    np.testing.assert_allclose(ours.apply(params, x), ref.apply(params, x), atol=2e-6, rtol=1e-5)
+
+    def loss(module):
+        return lambda p: (module.apply(p, x) * jnp.arange(64.0)).sum()
+
+    g_ours, g_ref = jax.grad(loss(ours))(params), jax.grad(loss(ref))(params)
+    for a, b in zip(jax.tree.leaves(g_ours), jax.tree.leaves(g_ref)):
+        # float32 rounding of sums over 32 images' positions: relative to the gradient's scale
+        assert float(jnp.abs(a - b).max()) <= 1e-5 * float(jnp.abs(b).max()), a.shape
+
+
+def test_patch_conv_matches_a_float64_convolution_by_hand():
+    from otshare.agents.networks import PatchConv
+
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal((2, 5, 4, 3)).astype(np.float32)
+    conv = PatchConv(6, kernel_size=(3, 2))
+    params = conv.init(jax.random.key(0), jnp.asarray(x))
+    kernel = np.asarray(params["params"]["kernel"], np.float64)
+    bias = rng.standard_normal(6)
+    params = {"params": {"kernel": params["params"]["kernel"], "bias": jnp.asarray(bias, jnp.float32)}}
+    out = np.asarray(conv.apply(params, jnp.asarray(x)))
+    expect = np.zeros((2, 3, 3, 6))
+    for b in range(2):
+        for r in range(3):
+            for c in range(3):
+                expect[b, r, c] = np.einsum("ijk,ijko->o", x[b, r:r + 3, c:c + 2].astype(np.float64),
+                                            kernel) + bias
+    np.testing.assert_allclose(out, expect, atol=1e-5)
+
+
+def test_max_pool_2x2_drops_the_odd_row_and_column_as_valid_pooling_does():
+    from otshare.agents.networks import max_pool_2x2
+
+    x = jnp.arange(5 * 5, dtype=jnp.float32).reshape(1, 5, 5, 1)
+    np.testing.assert_array_equal(max_pool_2x2(x)[0, :, :, 0], [[6, 8], [16, 18]])

@@ -33,6 +33,8 @@ __all__ = [
     "split_batch",
     "MLP",
     "ConvEncoder",
+    "PatchConv",
+    "max_pool_2x2",
     "ObsNetwork",
     "make_network",
     "init_network",
@@ -203,16 +205,55 @@ class MLP(nn.Module):
         return nn.Dense(self.out_dim, kernel_init=nn.initializers.orthogonal(self.out_gain))(x)
 
 
-class ConvEncoder(nn.Module):
-    """The small MiniGrid encoder of ``rl-starter-files``: conv16 2x2, maxpool 2x2, conv32 2x2,
-    conv64 2x2 (ReLU), flattened. A 7x7 input gives 64 features."""
+class PatchConv(nn.Module):
+    """A stride-1 ``VALID`` convolution computed as one matrix product: the ``kh * kw`` shifted
+    views of the input are concatenated on the channel axis (im2col) and multiplied by the kernel
+    reshaped to ``(kh * kw * c_in, c_out)``.
+
+    Its parameters are ``nn.Conv``'s (``kernel`` of shape ``(kh, kw, c_in, c_out)`` with
+    ``lecun_normal`` init, ``bias`` zeros), so under the same module name it initialises to the
+    same values and reads the same checkpoints; its output equals ``nn.Conv``'s up to float32
+    rounding (tests/agents/test_networks.py). Why not ``nn.Conv``: on XLA's CPU backend the
+    convolution of a 7x7 image with a 2x2 kernel is slower than the same FLOPs as a product
+    (benchmarks/dqn_update.py, docs/agents.md).
+    """
+
+    features: int
+    kernel_size: tuple[int, int] = (2, 2)
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        x = nn.relu(nn.Conv(16, (2, 2), padding="VALID")(x))
-        x = nn.max_pool(x, (2, 2), strides=(2, 2))
-        x = nn.relu(nn.Conv(32, (2, 2), padding="VALID")(x))
-        x = nn.relu(nn.Conv(64, (2, 2), padding="VALID")(x))
+        kh, kw = self.kernel_size
+        c_in = x.shape[-1]
+        kernel = self.param("kernel", nn.initializers.lecun_normal(),
+                            (kh, kw, c_in, self.features))
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,))
+        h, w = x.shape[-3] - kh + 1, x.shape[-2] - kw + 1
+        # (i, j, c) order on the channel axis, the kernel's row-major order
+        patches = jnp.concatenate(
+            [x[..., i:i + h, j:j + w, :] for i in range(kh) for j in range(kw)], axis=-1)
+        return patches @ kernel.reshape(kh * kw * c_in, self.features) + bias
+
+
+def max_pool_2x2(x: jax.Array) -> jax.Array:
+    """``nn.max_pool(x, (2, 2), strides=(2, 2))`` (``VALID``) as a reshape and a max, which XLA's
+    CPU backend differentiates faster than a reduce-window."""
+    h, w = x.shape[-3] // 2, x.shape[-2] // 2
+    x = x[..., :2 * h, :2 * w, :]
+    return x.reshape(x.shape[:-3] + (h, 2, w, 2, x.shape[-1])).max(axis=(-4, -2))
+
+
+class ConvEncoder(nn.Module):
+    """The small MiniGrid encoder of ``rl-starter-files``: conv16 2x2, maxpool 2x2, conv32 2x2,
+    conv64 2x2 (ReLU), flattened. A 7x7 input gives 64 features. The convolutions are
+    :class:`PatchConv` under ``nn.Conv``'s names (``Conv_0`` .. ``Conv_2``)."""
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        x = nn.relu(PatchConv(16, name="Conv_0")(x))
+        x = max_pool_2x2(x)
+        x = nn.relu(PatchConv(32, name="Conv_1")(x))
+        x = nn.relu(PatchConv(64, name="Conv_2")(x))
         return x.reshape(x.shape[:-3] + (-1,))
 
 
