@@ -134,14 +134,15 @@ def test_patch_conv_matches_a_float64_convolution_by_hand():
     params = conv.init(jax.random.key(0), jnp.asarray(x))
     kernel = np.asarray(params["params"]["kernel"], np.float64)
     bias = rng.standard_normal(6)
-    params = {"params": {"kernel": params["params"]["kernel"], "bias": jnp.asarray(bias, jnp.float32)}}
+    params = {"params": {"kernel": params["params"]["kernel"],
+                         "bias": jnp.asarray(bias, jnp.float32)}}
     out = np.asarray(conv.apply(params, jnp.asarray(x)))
     expect = np.zeros((2, 3, 3, 6))
     for b in range(2):
         for r in range(3):
             for c in range(3):
-                expect[b, r, c] = np.einsum("ijk,ijko->o", x[b, r:r + 3, c:c + 2].astype(np.float64),
-                                            kernel) + bias
+                patch = x[b, r:r + 3, c:c + 2].astype(np.float64)
+                expect[b, r, c] = np.einsum("ijk,ijko->o", patch, kernel) + bias
     np.testing.assert_allclose(out, expect, atol=1e-5)
 
 

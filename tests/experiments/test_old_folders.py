@@ -41,3 +41,37 @@ def test_an_interrupted_run_of_an_earlier_version_is_continued(tmp_path):
     paths.done.unlink()
     out = run_one("old", changed, str(root))
     assert out["status"] == "failed" and "holds a run with a different config" in out["error"]
+
+
+def test_a_comparison_of_a_suite_before_its_learner_changed_is_continued_by_name():
+    from otshare.experiments.comparison import learner_that_continues
+    from otshare.experiments.suites import get_suite
+
+    base = get_suite("rooms").train_config()  # sac-stable since 2026-12-18
+    import dataclasses
+
+    made_with_thesis = config_json(dataclasses.replace(base, sac=SACConfig()))
+    assert learner_that_continues(made_with_thesis, base) == "thesis"
+    assert learner_that_continues(config_json(base), base) is None  # nothing to add
+    other_budget = config_json(dataclasses.replace(base, sac=SACConfig(), total_steps=6000))
+    assert learner_that_continues(other_budget, base) is None  # not a learner's difference
+
+
+def test_the_main_job_on_a_folder_made_with_thesis_names_the_flag_that_continues_it(
+        tmp_path, otshare):
+    import dataclasses
+
+    from otshare.experiments.comparison import make_plan, parse_arms
+    from otshare.experiments.suites import get_suite
+
+    old = dataclasses.replace(get_suite("rooms").train_config(), sac=SACConfig())
+    out = tmp_path / "compare-rooms"
+    out.mkdir()
+    plan = make_plan(old, parse_arms("none,full,ot"), [0, 1, 2], "rooms", False)
+    (out / "compare.json").write_text(json.dumps(plan))
+    before = sorted(p.name for p in out.iterdir())
+    r = otshare("compare", "--suite", "rooms", "--rules", "none,full,ot", "--seeds", "3",
+                "--out", str(out))
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "made with the learner setting 'thesis'; add --learner thesis to continue it" in r.stderr
+    assert sorted(p.name for p in out.iterdir()) == before

@@ -109,3 +109,14 @@ def test_the_held_out_sizes_suite_is_one_task_at_three_sizes_in_one_group():
     specs = [parse_task(t) for t in suite.tasks]
     assert len({s.env_id for s in specs}) == 1
     assert len({dict(s.kwargs)["size"] for s in specs}) == 3
+
+
+def test_relabel_on_the_conflict_suite_needs_one_step_targets_and_says_so():
+    import dataclasses
+
+    config = get_suite("conflict").train_config()  # checked on construction
+    with pytest.raises(ValueError, match=r"relabel needs one-step targets \(--sac.n-step 1\)"):
+        dataclasses.replace(config, share_reward="relabel")
+    # the documented example (docs/compare.md): --sac.n-step 1
+    dataclasses.replace(config, share_reward="relabel",
+                        sac=dataclasses.replace(config.sac, n_step=1))

@@ -237,7 +237,13 @@ class PatchConv(nn.Module):
 
 def max_pool_2x2(x: jax.Array) -> jax.Array:
     """``nn.max_pool(x, (2, 2), strides=(2, 2))`` (``VALID``) as a reshape and a max, which XLA's
-    CPU backend differentiates faster than a reduce-window."""
+    CPU backend differentiates faster than a reduce-window.
+
+    The outputs are equal. The gradients differ only at ties: a window with several equal maxima
+    passes its gradient to all of them in equal parts, where ``nn.max_pool`` gives it all to the
+    first. The parameter gradients are still the same where the tied values come from equal input
+    patches (the walls and floor of a MiniGrid view; tested), and nothing differentiates the
+    observations themselves."""
     h, w = x.shape[-3] // 2, x.shape[-2] // 2
     x = x[..., :2 * h, :2 * w, :]
     return x.reshape(x.shape[:-3] + (h, 2, w, 2, x.shape[-1])).max(axis=(-4, -2))

@@ -7,9 +7,9 @@ name                what
 ``thesis``          thesis Table 4.5 (one-step targets, 10k buffer, 400 random steps); every
                     thesis experiment uses it
 ``sac-stable``      Table 4.5 without the entropy bonus in the critics' target (SACLite) and
-                    with 3-step returns: the learner of otshare's own suites (``rooms``, the main job's, and
-                    ``families``, ``conflict``, ``swap``, ``sizes``), which does not collapse
-                    once a room is solved (docs/results/stability-2026-12-18)
+                    with 3-step returns: the learner of otshare's own suites (``rooms``, the
+                    main job's, and ``families``, ``conflict``, ``swap``, ``sizes``), which
+                    does not collapse once a room is solved (docs/results/stability-2026-12-18)
 ``minigrid-dqn``    for MiniGrid's stock tasks (the ``mt3``/``mt5`` suites): double/dueling
                     3-step DQN on MOORE's small CNN, 8 envs per task, an update every 4th env
                     step, 5000 random steps, epsilon over 15k updates (60k steps per task)

@@ -23,6 +23,7 @@ from otshare.experiments.comparison import (
     arm_of,
     compare_specs,
     config_json,
+    learner_that_continues,
     make_plan,
     parse_arms,
     quick_sizes,
@@ -108,6 +109,10 @@ def compare(
     def conflict(previous: dict) -> str | None:
         if (shared_settings(previous.get("base", {})) != shared_settings(config_json(base))
                 or bool(previous.get("quick")) != bool(quick)):
+            learner = learner_that_continues(previous.get("base", {}), base)
+            if learner is not None and bool(previous.get("quick")) == bool(quick):
+                return (f"{out} holds a comparison made with the learner setting {learner!r}; "
+                        f"add --learner {learner} to continue it, or choose another --out")
             return (f"{out} holds a comparison with other tasks or settings; choose another "
                     "--out (or the same flags to continue it)")
         return None

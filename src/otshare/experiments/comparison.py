@@ -24,7 +24,8 @@ from pathlib import Path
 from otshare.experiments.runner import RunSpec
 
 __all__ = ["COMPARE_FILE", "MIN_TASKS", "OUTPUT_ONLY", "PER_RUN", "RUNS_DIR", "Arm", "arm_of", "compare_specs", "config_json",
-           "make_plan", "parse_arms", "quick_config", "quick_sizes", "shared_settings"]
+           "learner_that_continues", "make_plan", "parse_arms", "quick_config", "quick_sizes",
+           "shared_settings"]
 
 COMPARE_FILE = "compare.json"
 MIN_TASKS = 2
@@ -141,6 +142,25 @@ def shared_settings(base: dict) -> dict:
     except ValueError:  # not a config this version reads: compared as stored
         pass
     return {k: v for k, v in base.items() if k not in PER_RUN}
+
+
+def learner_that_continues(stored_base: dict, base) -> str | None:
+    """The named learner setting (``--learner``) that, applied to ``base`` (a ``TrainConfig``),
+    gives a stored comparison's shared settings, if one does and ``base`` does not already: the
+    flag a user adds to continue a comparison made before its suite changed learner."""
+    from otshare.agents.settings import LEARNER_SETTINGS
+
+    stored = shared_settings(stored_base)
+    if shared_settings(config_json(base)) == stored:
+        return None
+    for name, setting in LEARNER_SETTINGS.items():
+        try:
+            candidate = setting.apply(base)
+        except ValueError:
+            continue
+        if shared_settings(config_json(candidate)) == stored:
+            return name
+    return None
 
 
 def make_plan(base, arms: Sequence[Arm], seeds: Sequence[int], suite: str | None,

@@ -34,7 +34,8 @@ judged on tasks it never saw (docs/protection.md).
 
 The five suites of otshare's own rooms learn with ``sac-stable`` (since 2026-12-18; before, with
 ``thesis``, which collapses on them once a room is solved: docs/results/stability-2026-12-18).
-Pass ``--learner thesis`` to compare on them with Table 4.5's SAC.
+Pass ``--learner thesis`` to compare on them with Table 4.5's SAC. The ``relabel`` reward label
+needs one-step targets, so on these suites it needs ``--sac.n-step 1``.
 """
 
 from __future__ import annotations

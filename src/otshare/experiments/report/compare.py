@@ -371,6 +371,19 @@ def _title(plan: dict) -> str:
     return f"otshare compare: {what}"
 
 
+def learner_summary(algo: str, hp: dict) -> str:
+    """The report header's learner: its name and the stored settings a reader needs to tell the
+    named settings apart (``thesis`` and ``sac-stable`` differ in n_step and the entropy bonus).
+
+    >>> learner_summary("sac", {"n_step": 3, "entropy_backup": False, "buffer_size": 10000,
+    ...                         "learning_starts": 400})
+    'SAC (n_step 3, no entropy bonus in the target, buffer 10000, learning starts 400)'
+    """
+    entropy = "" if hp.get("entropy_backup", True) else ", no entropy bonus in the target"
+    return (f"{algo.upper()} (n_step {hp.get('n_step', 1)}{entropy}, buffer "
+            f"{hp.get('buffer_size')}, learning starts {hp.get('learning_starts')})")
+
+
 def build_compare_report(root: Path) -> Path:
     """Write ``compare.md`` and ``figures/`` of the comparison in ``root`` and its numbers into
     ``compare.json``; return the path of ``compare.md``."""
@@ -400,9 +413,7 @@ def build_compare_report(root: Path) -> Path:
             f"- rules: {', '.join(plan.get('arms', []))}; seeds: "
             f"{', '.join(map(str, plan.get('seeds', [])))}",
             f"- {base.get('total_steps')} environment steps in all "
-            f"({int(base.get('total_steps', 0)) // n} per task); learner: {algo.upper()} "
-            f"(n_step {hp.get('n_step', 1)}, buffer {hp.get('buffer_size')}, learning starts "
-            f"{hp.get('learning_starts')}); share with "
+            f"({int(base.get('total_steps', 0)) // n} per task); learner: {learner_summary(algo, hp)}; share with "
             f"{base.get('share_with')}; {base.get('eval_episodes')} evaluation episodes every "
             f"{base.get('eval_every')} steps per task",
             f"- run {plan.get('first_started')} to {plan.get('finished')}, "
