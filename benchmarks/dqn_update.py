@@ -24,6 +24,11 @@ with gradients, online Q at ``s'`` for the double pick, target Q at ``s'``) and 
 ReLUs, preprocessing, Huber loss, Adam and Polyak steps are elementwise and left out; so is the
 im2col copy, which a convolution library does not need. The ratio is the update's time over the
 floor; 1.0 would be the matmuls at BLAS speed and nothing else.
+
+Baseline for the conv rows: the same update with flax's own ``nn.Conv`` and ``nn.max_pool`` in
+the encoder (the encoder before 2026-12-18; ``otshare.agents.networks.ConvEncoder`` now computes
+the same convolutions as im2col products), timed in the same process; ``vs_flax_conv`` is its
+time over the update's.
 """
 
 from __future__ import annotations
@@ -102,6 +107,39 @@ def floor_seconds(encoder: str, batch: int, quick: bool) -> float:
     return total
 
 
+def flax_conv_encoder():
+    """The conv encoder as it was built before 2026-12-18: flax's ``nn.Conv`` and ``nn.max_pool``
+    (the same parameter tree as ``networks.ConvEncoder``)."""
+    import flax.linen as nn
+
+    class FlaxConvEncoder(nn.Module):
+        @nn.compact
+        def __call__(self, x):
+            x = nn.relu(nn.Conv(16, (2, 2), padding="VALID")(x))
+            x = nn.max_pool(x, (2, 2), strides=(2, 2))
+            x = nn.relu(nn.Conv(32, (2, 2), padding="VALID")(x))
+            x = nn.relu(nn.Conv(64, (2, 2), padding="VALID")(x))
+            return x.reshape(x.shape[:-3] + (-1,))
+
+    return FlaxConvEncoder
+
+
+def flax_conv_seconds(batch: int, quick: bool) -> float:
+    """``update_seconds("conv", ...)`` with :func:`flax_conv_encoder` in the network."""
+    import jax
+
+    from otshare.agents import networks
+
+    ours = networks.ConvEncoder
+    networks.ConvEncoder = flax_conv_encoder()
+    try:
+        jax.clear_caches()
+        return update_seconds("conv", batch, quick)
+    finally:
+        networks.ConvEncoder = ours
+        jax.clear_caches()
+
+
 def update_seconds(encoder: str, batch: int, quick: bool) -> float:
     import jax
     import jax.numpy as jnp
@@ -145,9 +183,14 @@ def main() -> None:
             took = update_seconds(encoder, batch, args.quick)
             row = {"encoder": encoder, "batch": batch, "mflop": update_flops(encoder, batch) / 1e6,
                    "floor_s": floor, "update_s": took, "ratio": took / floor}
+            if encoder == "conv":
+                row["flax_conv_update_s"] = flax_conv_seconds(batch, args.quick)
+                row["vs_flax_conv"] = row["flax_conv_update_s"] / took
             rows.append(row)
             print(f"{encoder:8s} {batch:5d} {row['mflop']:7.2f} {floor * 1e6:9.1f} "
-                  f"{took * 1e6:10.1f} {row['ratio']:.2f}")
+                  f"{took * 1e6:10.1f} {row['ratio']:.2f}"
+                  + (f"   nn.Conv {row['flax_conv_update_s'] * 1e6:.1f} us, "
+                     f"{row['vs_flax_conv']:.2f}x" if encoder == "conv" else ""))
             targets.append({"name": f"dqn update / FLOP floor ({encoder}, batch {batch})",
                             "value": row["ratio"], "target": TARGET,
                             "met": row["ratio"] <= TARGET})
