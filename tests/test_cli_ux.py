@@ -158,7 +158,9 @@ def test_resume_on_a_damaged_checkpoint_or_config(finished_run, tmp_path, otshar
 @pytest.mark.slow
 def test_ctrl_c_names_the_resume_command(tmp_path, otshare):
     out = tmp_path / "run"
-    proc = otshare.popen(*TINY, "--total-steps", "4000", "--out", str(out), "--quiet",
+    # a budget far past the first checkpoint: on a loaded machine the polling below may wake
+    # late, and a 4000-step run had then already finished (exit 0) when the signal came
+    proc = otshare.popen(*TINY, "--total-steps", "40000", "--out", str(out), "--quiet",
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 240
     while time.time() < deadline and not (out / "checkpoint.pkl").exists():
