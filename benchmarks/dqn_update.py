@@ -107,31 +107,14 @@ def floor_seconds(encoder: str, batch: int, quick: bool) -> float:
     return total
 
 
-def flax_conv_encoder():
-    """The conv encoder as it was built before 2026-12-18: flax's ``nn.Conv`` and ``nn.max_pool``
-    (the same parameter tree as ``networks.ConvEncoder``)."""
-    import flax.linen as nn
-
-    class FlaxConvEncoder(nn.Module):
-        @nn.compact
-        def __call__(self, x):
-            x = nn.relu(nn.Conv(16, (2, 2), padding="VALID")(x))
-            x = nn.max_pool(x, (2, 2), strides=(2, 2))
-            x = nn.relu(nn.Conv(32, (2, 2), padding="VALID")(x))
-            x = nn.relu(nn.Conv(64, (2, 2), padding="VALID")(x))
-            return x.reshape(x.shape[:-3] + (-1,))
-
-    return FlaxConvEncoder
-
-
 def flax_conv_seconds(batch: int, quick: bool) -> float:
-    """``update_seconds("conv", ...)`` with :func:`flax_conv_encoder` in the network."""
+    """``update_seconds("conv", ...)`` with ``networks.FlaxConvEncoder`` in the network."""
     import jax
 
     from otshare.agents import networks
 
     ours = networks.ConvEncoder
-    networks.ConvEncoder = flax_conv_encoder()
+    networks.ConvEncoder = networks.FlaxConvEncoder
     try:
         jax.clear_caches()
         return update_seconds("conv", batch, quick)

@@ -74,25 +74,6 @@ def test_unknown_encoder_raises():
         make_network(spec, 3, encoder="resnet")
 
 
-class _FlaxConvEncoder:
-    """The reference: the same encoder with flax's own ``nn.Conv`` and ``nn.max_pool``."""
-
-    @staticmethod
-    def module():
-        import flax.linen as nn
-
-        class Ref(nn.Module):
-            @nn.compact
-            def __call__(self, x):
-                x = nn.relu(nn.Conv(16, (2, 2), padding="VALID")(x))
-                x = nn.max_pool(x, (2, 2), strides=(2, 2))
-                x = nn.relu(nn.Conv(32, (2, 2), padding="VALID")(x))
-                x = nn.relu(nn.Conv(64, (2, 2), padding="VALID")(x))
-                return x.reshape(x.shape[:-3] + (-1,))
-
-        return Ref()
-
-
 def _minigrid_like_images(n: int, seed: int = 0) -> np.ndarray:
     """Scaled images with the repeated cells of a MiniGrid view (walls, floor), so that the
     max-pool sees ties of equal patches, and random cells among them."""
@@ -102,10 +83,10 @@ def _minigrid_like_images(n: int, seed: int = 0) -> np.ndarray:
 
 
 def test_conv_encoder_equals_flax_conv_in_params_outputs_and_gradients():
-    from otshare.agents.networks import ConvEncoder
+    from otshare.agents.networks import ConvEncoder, FlaxConvEncoder
 
     x = jnp.asarray(_minigrid_like_images(32))
-    ours, ref = ConvEncoder(), _FlaxConvEncoder.module()
+    ours, ref = ConvEncoder(), FlaxConvEncoder()
     params = ours.init(jax.random.key(3), x)
     ref_params = ref.init(jax.random.key(3), x)
     # the same tree, the same initial values: checkpoints of either load in the other

@@ -33,6 +33,7 @@ __all__ = [
     "split_batch",
     "MLP",
     "ConvEncoder",
+    "FlaxConvEncoder",
     "PatchConv",
     "max_pool_2x2",
     "ObsNetwork",
@@ -260,6 +261,20 @@ class ConvEncoder(nn.Module):
         x = max_pool_2x2(x)
         x = nn.relu(PatchConv(32, name="Conv_1")(x))
         x = nn.relu(PatchConv(64, name="Conv_2")(x))
+        return x.reshape(x.shape[:-3] + (-1,))
+
+
+class FlaxConvEncoder(nn.Module):
+    """:class:`ConvEncoder` with flax's own ``nn.Conv`` and ``nn.max_pool``: the encoder before
+    2026-12-18, kept as the reference that ``ConvEncoder`` is tested (tests/agents/test_networks.py)
+    and benchmarked (benchmarks/dqn_update.py) against. Same parameter tree."""
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        x = nn.relu(nn.Conv(16, (2, 2), padding="VALID")(x))
+        x = nn.max_pool(x, (2, 2), strides=(2, 2))
+        x = nn.relu(nn.Conv(32, (2, 2), padding="VALID")(x))
+        x = nn.relu(nn.Conv(64, (2, 2), padding="VALID")(x))
         return x.reshape(x.shape[:-3] + (-1,))
 
 
