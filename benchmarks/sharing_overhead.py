@@ -40,7 +40,9 @@ relabel info stored, the receivers' reward functions applied to every shared bat
 own within-repeat ratio to ``full``.
 
 And for ``align`` (issue 18): its round makes the self update, then the receivers' critic
-gradients on their own, a second own and the shared (labelled) batch, and the share updates.
+gradients on their own, a second own and the shared (labelled) batch, and the share updates;
+``align@8`` measures those gradients every 8th round only and reuses each pair's last cosines
+between (``--align.every 8``), so 7 rounds in 8 cost what a ``full`` round does.
 
 Targets: ``ot`` adds at most 10% to a ``full`` sharing round, for 2 and for 6 tasks (reported for
 both settings); so do ``cds`` and ``relabel`` (issue 12), and ``align`` (issue 18).
@@ -71,18 +73,23 @@ from sac_update import machine, result_header, write_result  # noqa: E402
 TARGET = 0.10
 
 
-ARMS = ("full", "ot", "cds", "full+relabel", "align")
-"""The rules timed; ``full`` is the baseline of every ratio."""
+ARMS = ("full", "ot", "cds", "full+relabel", "align", "align@8")
+"""The rules timed; ``full`` is the baseline of every ratio. ``RULE@M`` is the rule with
+``--align.every M`` (the gradients measured every M-th round)."""
 
 
 def _config(n_tasks: int, arm: str, agent_steps: int):
     from otshare.config import TrainConfig
     from otshare.experiments.presets import multicolor_task_labels
 
+    from otshare.sharing.rules import AlignConfig
+
     rule, _, label = arm.partition("+")
+    rule, _, every = rule.partition("@")
     labels = multicolor_task_labels(n_tasks)
     return TrainConfig(tasks=labels, sharing=rule, share_reward=label or "source", seed=0,
-                       total_steps=agent_steps * n_tasks, eval_every=10**9, eval_episodes=1)
+                       total_steps=agent_steps * n_tasks, eval_every=10**9, eval_episodes=1,
+                       align=AlignConfig(every=int(every or 1)))
 
 
 def rule_host_time(n_tasks: int, repeats: int) -> dict:

@@ -7,6 +7,8 @@
 * ``read_rows``: the rows of a run's metrics.csv or sharing.csv as dicts of strings
   (:func:`otshare.train.run_dir.read_rows`); ``timing=False`` drops the timing columns, the only
   ones two runs of one config may differ in.
+* ``kill_and_resume``: train a config in-process, stop it at an evaluation (as a kill would),
+  then resume it to its end.
 
 Fixtures rather than ``from conftest import ...``: pytest imports the tests with
 ``--import-mode=importlib``, which puts no test folder on ``sys.path``, so a bare ``import
@@ -107,3 +109,26 @@ def read_rows(path: Path, *, timing: bool = True) -> list[dict]:
 @pytest.fixture(scope="session", name="read_rows")
 def _read_rows_fixture():
     return read_rows
+
+
+class Killed(Exception):
+    """Raised from ``on_eval`` to stop a run at an evaluation, as a kill after its checkpoint."""
+
+
+def kill_and_resume(config, out: Path, at_step: int) -> None:
+    """Train ``config`` into ``out``, stopped at the evaluation of agent step ``at_step``, then
+    resume it to its end (``otshare.train.resume``)."""
+    from otshare.train import resume, train
+
+    def kill(state, rows_):
+        if state.agent_step == at_step:
+            raise Killed
+
+    with pytest.raises(Killed):
+        train(config, out, progress=False, on_eval=kill)
+    resume(out, progress=False)
+
+
+@pytest.fixture(scope="session", name="kill_and_resume")
+def _kill_and_resume_fixture():
+    return kill_and_resume

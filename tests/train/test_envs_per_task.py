@@ -16,7 +16,7 @@ from otshare import checks
 from otshare.agents.config import DQNConfig, SACConfig, updates_due
 from otshare.config import TrainConfig
 from otshare.seeds import env_seed
-from otshare.train import resume, train
+from otshare.train import train
 from otshare.train import state as state_module
 
 
@@ -109,7 +109,8 @@ def test_every_env_of_a_task_is_reset_with_its_own_seed(tmp_path, monkeypatch):
     assert len(set(seeds)) == 6
 
 
-def test_a_run_with_several_envs_resumes_to_the_uninterrupted_rows(tmp_path, read_rows):
+def test_a_run_with_several_envs_resumes_to_the_uninterrupted_rows(tmp_path, read_rows,
+                                                                   kill_and_resume):
     def rows(path):
         return read_rows(path, timing=False)
 
@@ -118,17 +119,7 @@ def test_a_run_with_several_envs_resumes_to_the_uninterrupted_rows(tmp_path, rea
                          sac=SACConfig(buffer_size=128, batch_size=8, learning_starts=16,
                                        num_envs=4, update_frequency=2))
     train(config, tmp_path / "whole", progress=False)
-
-    class Killed(Exception):
-        pass
-
-    def kill(state, rows_):
-        if state.agent_step == 64:
-            raise Killed
-
-    with pytest.raises(Killed):
-        train(config, tmp_path / "killed", progress=False, on_eval=kill)
-    resume(tmp_path / "killed", progress=False)
+    kill_and_resume(config, tmp_path / "killed", 64)
     assert rows(tmp_path / "killed" / "metrics.csv") == rows(tmp_path / "whole" / "metrics.csv")
     assert [int(r["agent_step"]) for r in rows(tmp_path / "whole" / "metrics.csv")][::2] == \
         [32, 64, 96]

@@ -435,6 +435,75 @@ def test_alignments_second_own_batch_is_a_new_draw_of_the_receivers_own_buffer(
         assert inputs.align_self[i] == pytest.approx(want, abs=2e-5)
 
 
+def _spy_alignment(monkeypatch, rule) -> list:
+    """Record, per call of ``ReplaySteps.alignment``, the update round it ran in (the number of
+    rule calls before it) and the cosines it returned."""
+    measured = []
+    real_steps = loop.replay_steps
+
+    def with_spy(module):
+        steps = real_steps(module)
+
+        def align_spy(states, own, second, shared):
+            out = steps.alignment(states, own, second, shared)
+            measured.append((len(rule.inputs), *(np.asarray(x, np.float64) for x in out)))
+            return out
+
+        return steps._replace(alignment=align_spy)
+
+    monkeypatch.setattr(loop, "replay_steps", with_spy)
+    return measured
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("share_with", ["random", "all"])
+def test_align_every_m_rounds_measures_then_keeps_each_pairs_last_cosines(
+        share_with, stub, tmp_path, monkeypatch):
+    # --align.every 3 over 10 update rounds: a round measures iff it is the 0th, 3rd, 6th, 9th
+    # or one of its drawn pairs was never measured; every round hands the rule each drawn
+    # pair's cosines from the last round that measured that pair
+    n, every, rounds = 3, 3, 10
+    rule = stub([1.0] * n, needs=frozenset({"alignment"}))
+    measured = _spy_alignment(monkeypatch, rule)
+    config = _config(n, share_with=share_with)
+    config = dataclasses.replace(config, total_steps=n * (L + rounds - 1),
+                                 align=sharing_rules.AlignConfig(every=every))
+    _run(config, tmp_path / "run")
+    assert len(rule.inputs) == rounds
+    calls = {r: (cs, csh) for r, cs, csh in measured}
+    last = {}  # (receiver, other) -> (cos_self, cos_share) when last measured
+    k = n - 1 if share_with == "all" else 1
+    for r, inputs in enumerate(rule.inputs):
+        pairs = list(zip(inputs.receiver.tolist(), inputs.other.tolist()))
+        assert (r in calls) == (r % every == 0 or any(p not in last for p in pairs)), r
+        if r in calls:
+            cos_self, cos_share = calls[r]
+            for p, (i, j) in enumerate(pairs):  # pair p = s * n + i
+                last[(i, j)] = (cos_self[i], cos_share[i, p // n])
+        for p, pair in enumerate(pairs):
+            assert (inputs.align_self[p], inputs.align_share[p]) == last[pair], (r, pair)
+    assert len(calls) < rounds  # some rounds kept the cosines: the check above can fail
+    assert len(calls) >= -(-rounds // every)
+    if share_with == "all":  # every pair drawn each round: exactly every 3rd round measures
+        assert sorted(calls) == [0, 3, 6, 9] and k == n - 1
+
+
+@pytest.mark.slow
+def test_a_run_of_align_every_m_resumes_to_the_uninterrupted_rows(tmp_path, read_rows,
+                                                                  kill_and_resume):
+    # the kept cosines and the round count are in the checkpoint: after a kill at step 10 the
+    # run measures on the same rounds and weighs each pair as the uninterrupted run does
+    config = TrainConfig(tasks=tasks(3), sharing="align", seed=4, total_steps=3 * 24,
+                         eval_every=5, eval_episodes=1, align=sharing_rules.AlignConfig(every=4),
+                         sac=sac.SACConfig(buffer_size=32, batch_size=B, learning_starts=L))
+    train(config, tmp_path / "whole", progress=False)
+    kill_and_resume(config, tmp_path / "killed", 10)
+    for name in ("sharing.csv", "metrics.csv"):
+        got = read_rows(tmp_path / "killed" / name, timing=False)
+        want = read_rows(tmp_path / "whole" / name, timing=False)
+        assert len(want) > 3 and got == want, name
+
+
 @pytest.mark.slow
 def test_oracle_rule_shares_within_declared_groups_only(tmp_path):
     config = dataclasses.replace(_config(4, sharing="none", share_with="all"), sharing="oracle",

@@ -315,6 +315,8 @@ class AlignConfig:
     """Least cos(g_own, g_second) the weight divides by: w = clip(cos_share / max(cos_self, floor), 0, max_weight)."""
     max_weight: float = 1.0
     """Upper clip of the align weight."""
+    every: int = 1
+    """Measure the gradients every this many update rounds; between, each (receiver, partner) pair keeps its last measured cosines (a pair not measured yet is measured when drawn). 1 measures every round."""
 
     def __post_init__(self) -> None:
         if not checks.active():  # parsing the command line: checked once parsed
@@ -323,6 +325,8 @@ class AlignConfig:
             raise ValueError(f"align floor must be in (0, 1], got {self.floor}")
         if not self.max_weight > 0:
             raise ValueError(f"align max_weight must be > 0, got {self.max_weight}")
+        if not self.every >= 1:
+            raise ValueError(f"align every must be a whole number >= 1, got {self.every}")
 
 
 class RuleOptions(NamedTuple):

@@ -108,7 +108,7 @@ def round_context(config: TrainConfig, relabel: Relabel | None, n_actions: int) 
         rule=make_rule(config.sharing, config.ot, config.cds, config.align),
         groups=np.asarray(config.group_ids), share_reward=config.share_reward,
         share_with=config.share_with, features=config.ot.features, relabel=relabel,
-        overlap=overlap_rule(), n_actions=n_actions)
+        overlap=overlap_rule(), n_actions=n_actions, align_every=config.align.every)
 
 
 def _evaluation(state: RunState, config: TrainConfig, labels: list[str],

@@ -45,7 +45,7 @@ from otshare.sharing.rules import RuleInputs, SharingRule
 from otshare.train.buffer import Transitions, add, sample, sample_field
 from otshare.train.tasks import agent_position, episode_success
 
-__all__ = ["ReplaySteps", "RoundContext", "act_and_store", "overlap_rule", "play_round",
+__all__ = ["AlignMemory", "ReplaySteps", "RoundContext", "alignment_due", "new_align_memory", "act_and_store", "overlap_rule", "play_round",
            "replay_steps", "stack", "update_round"]
 
 
@@ -165,6 +165,51 @@ def overlap_rule() -> bool:
 
 
 # --------------------------------------------------------------------------- the round
+@dataclasses.dataclass
+class AlignMemory:
+    """The align rule's last measured cosines per (receiver, partner) pair, kept between
+    measurements when ``AlignConfig.every > 1`` (part of the run's checkpoint).
+
+    ``self_cos[i, j]`` and ``share_cos[i, j]`` are receiver i's ``cos(g_own, g_second)`` and
+    ``cos(g_own, g_shared)`` the last time j's batch was measured for it (NaN: never);
+    ``rounds`` counts the update rounds that ran the rule."""
+
+    self_cos: np.ndarray
+    share_cos: np.ndarray
+    rounds: int = 0
+
+
+def new_align_memory(n: int) -> AlignMemory:
+    """Nothing measured yet, for ``n`` tasks."""
+    return AlignMemory(np.full((n, n), np.nan), np.full((n, n), np.nan))
+
+
+def align_memory(state) -> AlignMemory:
+    """The run's :class:`AlignMemory`, made empty on first use (a checkpoint written before it
+    existed holds None)."""
+    if state.align_memory is None:
+        state.align_memory = new_align_memory(state.n_tasks)
+    return state.align_memory
+
+
+def alignment_due(memory: AlignMemory, receivers: np.ndarray, others: np.ndarray,
+                  every: int) -> bool:
+    """Whether this round measures the alignments: every ``every``-th round, and whenever a
+    drawn pair has never been measured.
+
+    >>> m = new_align_memory(2)
+    >>> alignment_due(m, np.array([0, 1]), np.array([1, 0]), every=4)
+    True
+    >>> m.share_cos[:] = 0.5; m.rounds = 1
+    >>> alignment_due(m, np.array([0, 1]), np.array([1, 0]), every=4)
+    False
+    >>> m.rounds = 4
+    >>> alignment_due(m, np.array([0, 1]), np.array([1, 0]), every=4)
+    True
+    """
+    return memory.rounds % every == 0 or bool(np.isnan(memory.share_cos[receivers, others]).any())
+
+
 @dataclasses.dataclass(frozen=True)
 class RoundContext:
     """What every round of a run uses and never changes: the learner, its replay settings, the
@@ -181,6 +226,7 @@ class RoundContext:
     relabel: Relabel | None
     overlap: bool  # overlap_rule() of this process
     n_actions: int
+    align_every: int = 1  # AlignConfig.every: the align rule measures every this many rounds
     sampled: jax.Array = dataclasses.field(default_factory=lambda: jnp.asarray(False))
     """``greedy=False`` for ``act_all``, on the device once (not transferred every step)."""
 
@@ -269,16 +315,20 @@ def update_round(state, ctx: RoundContext) -> dict:
     shared = Transitions(*(f[n:] for f in drawn))  # (k * n, B, ...): pair p = s * n + i
     batch = to_batch(ctx.learner, own, ctx.gamma)
     needs = ctx.rule.needs
-    split = bool(k) and (bool({"q_values", "alignment"} & needs)
+    receivers, others = np.tile(tasks, k), partners.reshape(-1)
+    # the align rule measures gradients after the self update on this round, or reuses each
+    # pair's last cosines (AlignConfig.every): then its round needs no measurement at all
+    aligns = bool(k) and "alignment" in needs and alignment_due(
+        align_memory(state), receivers, others, ctx.align_every)
+    split = bool(k) and ("q_values" in needs or aligns
                          or ("features" in needs and ctx.overlap))
     if split:  # dispatched: XLA runs the self update while the host goes on
         state.learners, metrics, state.key = steps.self_step(state.learners, batch, state.key)
     weights = np.zeros((k, n, hp.batch_size), np.float32)
-    receivers, others = np.tile(tasks, k), partners.reshape(-1)
     # the shared batches as the share updates see them (reward label applied), made before the
     # rule only for a rule that measures them (alignment), else only if some weight is not 0
     share_batches = None
-    if k and "alignment" in needs:
+    if aligns:
         share_batches = labelled_batches(ctx, shared, receivers, k, n)
     if k:
         inputs = rule_inputs(state, ctx, own, shared, receivers, others, k, batch, share_batches)
@@ -323,7 +373,8 @@ def rule_inputs(state, ctx: RoundContext, own: Transitions, shared: Transitions,
     Q-values (after its self update) on its own and on the shared batch; the task groups; the
     alignments of its critic gradients (after its self update) on its own batch (``own_batch``,
     the self update's) with a second own batch and with the shared, labelled, batch
-    (``share_batches``)."""
+    (``share_batches``), measured when ``share_batches`` is given and else each pair's last
+    measured ones (:class:`AlignMemory`)."""
     n, hp, needs = state.n_tasks, ctx.hp, ctx.rule.needs
     tasks = np.arange(n)
     f_own = f_own_second = f_shared = np.zeros((k * n, 0, 0), np.float32)
@@ -344,13 +395,19 @@ def rule_inputs(state, ctx: RoundContext, own: Transitions, shared: Transitions,
         q_own = np.tile(q[:, 0], (k, 1))
         q_shared = q[:, 1:].transpose(1, 0, 2).reshape(k * n, -1)
     align_self = align_share = None
-    if "alignment" in needs:  # a second own batch, whole: its gradient needs every field
-        second = to_batch(ctx.learner, sample(state.buffers, tasks, hp.batch_size, state.rng),
-                          ctx.gamma)
-        cos_self, cos_share = (np.asarray(x, np.float64) for x in ctx.steps.alignment(
-            state.learners, own_batch, second, share_batches))
-        align_self = np.tile(cos_self, k)  # pair p = s * n + i
-        align_share = cos_share.T.reshape(k * n)
+    if "alignment" in needs:
+        memory = align_memory(state)
+        if share_batches is not None:  # update_round found the measurement due (alignment_due)
+            # a second own batch, whole: its gradient needs every field
+            second = to_batch(ctx.learner, sample(state.buffers, tasks, hp.batch_size,
+                                                  state.rng), ctx.gamma)
+            cos_self, cos_share = (np.asarray(x, np.float64) for x in ctx.steps.alignment(
+                state.learners, own_batch, second, share_batches))
+            memory.self_cos[receivers, others] = np.tile(cos_self, k)  # pair p = s * n + i
+            memory.share_cos[receivers, others] = cos_share.T.reshape(k * n)
+        align_self = memory.self_cos[receivers, others]
+        align_share = memory.share_cos[receivers, others]
+        memory.rounds += 1
     return RuleInputs(receivers, others, f_own, f_own_second, f_shared, q_own, q_shared,
                       ctx.groups, align_self, align_share)
 

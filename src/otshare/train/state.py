@@ -16,7 +16,7 @@ from otshare.seeds import env_seed, restart_seed
 from otshare.sharing.labels import Relabel
 from otshare.train import run_dir
 from otshare.train.buffer import ReplayBuffers, init_buffers
-from otshare.train.round import stack
+from otshare.train.round import AlignMemory, stack
 from otshare.train.tasks import agent_position, check_spaces, make_task_env
 from otshare.train.window import Window, new_window
 
@@ -44,6 +44,9 @@ class RunState:
     """Training envs per task (the learner's ``num_envs``): ``envs``, ``obs``, ``pos`` and
     ``ep_return`` hold ``n_tasks * streams`` entries, those of task ``t`` at ``t * streams``
     onwards; checkpoints written before this field existed hold one env per task."""
+    align_memory: AlignMemory | None = None
+    """The align rule's last measured cosines (``AlignConfig.every``); None until the rule
+    first measures, and in checkpoints written before this field existed."""
 
     @property
     def n_tasks(self) -> int:
