@@ -15,7 +15,9 @@ Two plans that differ on purpose in one setting (e.g. two learners on one suite)
 by side with ``--allow base.sac.entropy_backup --suffix=-lite``: the listed settings may differ,
 and the arms of the second plan (and any later one) are renamed with the suffix, so ``none`` of
 one and ``none-lite`` of the other get a pairwise verdict. The protection table is then taken
-against the first plan's ``none`` and ``full``.
+against the first plan's ``none`` and ``full``. With three or more plans, ``--suffix`` given
+once per later plan renames each plan's arms with its own (``--suffix= --suffix=@8``: the
+second plan's arms keep their names, the third's end in ``@8``).
 """
 
 from __future__ import annotations
@@ -108,10 +110,17 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--allow", action="append", default=[], metavar="SETTING",
                    help="a setting (as the error names it, e.g. base.sac.entropy_backup) the "
                         "plans may differ in; repeatable")
-    p.add_argument("--suffix", default="",
-                   help="appended to the arm names of every plan after the first")
+    p.add_argument("--suffix", action="append", default=[],
+                   help="appended to the arm names of every plan after the first; given once "
+                        "per later plan, each plan's own")
     args = p.parse_args(argv)
     plans = [_load(f) for f in args.plans]
+    later = len(plans) - 1
+    if len(args.suffix) not in (0, 1, later):
+        sys.exit(f"error: {len(args.suffix)} --suffix values for {later} later plans: give one "
+                 f"for all of them or one per plan")
+    suffixes = [""] + (args.suffix * later if len(args.suffix) == 1 else
+                       args.suffix or [""] * later)
     allowed: set[str] = set()
     for f, other in zip(args.plans[1:], plans[1:]):
         diffs = same_plan(plans[0], other)
@@ -123,7 +132,7 @@ def main(argv: list[str] | None = None) -> None:
     aucs: dict[str, np.ndarray] = {}
     for k, (f, plan) in enumerate(zip(args.plans, plans)):
         for arm_name, arm in plan["results"]["arms"].items():
-            name = arm_name + (args.suffix if k else "")
+            name = arm_name + suffixes[k]
             if name in aucs:
                 sys.exit(f"error: arm {name} is in more than one of the plans ({f})")
             a = np.asarray(arm["auc_per_run"], dtype=float)
@@ -151,7 +160,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.out:
         args.out.write_text(json.dumps({"plans": [str(f) for f in args.plans], "tasks":
                                         plans[0]["tasks"], "differences": sorted(allowed),
-                                        "suffix": args.suffix, **res}, indent=1) + "\n")
+                                        "suffixes": suffixes, **res}, indent=1) + "\n")
         print(f"\nwrote {args.out}")
 
 

@@ -110,3 +110,20 @@ def test_an_allowed_difference_sets_two_plans_side_by_side_with_renamed_arms(tmp
     # the protection table is against the first plan's none
     assert merged["protection"]["none-b"]["per_task"][1]["estimate"] == pytest.approx(
         np.mean([c[1] - n[1] for c, n in zip(CDS, NONE)]))
+
+
+def test_a_suffix_per_later_plan_renames_only_that_plans_arms(tmp_path, write_run):
+    a = _compare_dir(tmp_path, write_run, "first", {"none": NONE})
+    b = _compare_dir(tmp_path, write_run, "second", {"full": FULL})
+    c = _compare_dir(tmp_path, write_run, "third", {"full": CDS})  # the same rule again
+    with pytest.raises(SystemExit, match="arm full is in more than one"):
+        merge.main([str(a), str(b), str(c)])
+    with pytest.raises(SystemExit, match="3 --suffix values for 2 later plans"):
+        merge.main([str(a), str(b), str(c), "--suffix=x", "--suffix=y", "--suffix=z"])
+    out = tmp_path / "merged.json"
+    merge.main([str(a), str(b), str(c), "--suffix=", "--suffix=@8", "--out", str(out)])
+    merged = json.loads(out.read_text())
+    assert merged["suffixes"] == ["", "", "@8"]
+    assert set(merged["arms"]) == {"none", "full", "full@8"}
+    assert merged["arms"]["full@8"]["estimate"] == pytest.approx(
+        np.mean([np.mean(x) for x in CDS]))
