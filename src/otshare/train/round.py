@@ -45,8 +45,9 @@ from otshare.sharing.rules import RuleInputs, SharingRule
 from otshare.train.buffer import Transitions, add, sample, sample_field
 from otshare.train.tasks import agent_position, episode_success
 
-__all__ = ["AlignMemory", "ReplaySteps", "RoundContext", "alignment_due", "new_align_memory", "act_and_store", "overlap_rule", "play_round",
-           "replay_steps", "stack", "update_round"]
+__all__ = ["AlignMemory", "ReplaySteps", "RoundContext", "act_and_store", "align_memory",
+           "alignment_due", "new_align_memory", "overlap_rule", "play_round", "replay_steps",
+           "stack", "update_round"]
 
 
 def stack(trees: list) -> Any:
