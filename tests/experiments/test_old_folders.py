@@ -1,6 +1,7 @@
 """Folders written by an earlier version, whose config.json lacks a field added since, still
 continue: the saved config is read as this version reads it (the new field at its default)."""
 
+import dataclasses
 import json
 
 import pytest
@@ -48,8 +49,6 @@ def test_a_comparison_of_a_suite_before_its_learner_changed_is_continued_by_name
     from otshare.experiments.suites import get_suite
 
     base = get_suite("rooms").train_config()  # sac-stable since 2026-12-18
-    import dataclasses
-
     made_with_thesis = config_json(dataclasses.replace(base, sac=SACConfig()))
     assert learner_that_continues(made_with_thesis, base) == "thesis"
     assert learner_that_continues(config_json(base), base) is None  # nothing to add
@@ -59,8 +58,6 @@ def test_a_comparison_of_a_suite_before_its_learner_changed_is_continued_by_name
 
 def test_the_main_job_on_a_folder_made_with_thesis_names_the_flag_that_continues_it(
         tmp_path, otshare):
-    import dataclasses
-
     from otshare.experiments.comparison import make_plan, parse_arms
     from otshare.experiments.suites import get_suite
 

@@ -472,7 +472,6 @@ def test_align_every_m_rounds_measures_then_keeps_each_pairs_last_cosines(
     assert len(rule.inputs) == rounds
     calls = {r: (cs, csh) for r, cs, csh in measured}
     last = {}  # (receiver, other) -> (cos_self, cos_share) when last measured
-    k = n - 1 if share_with == "all" else 1
     for r, inputs in enumerate(rule.inputs):
         pairs = list(zip(inputs.receiver.tolist(), inputs.other.tolist()))
         assert (r in calls) == (r % every == 0 or any(p not in last for p in pairs)), r
@@ -485,7 +484,7 @@ def test_align_every_m_rounds_measures_then_keeps_each_pairs_last_cosines(
     assert len(calls) < rounds  # some rounds kept the cosines: the check above can fail
     assert len(calls) >= -(-rounds // every)
     if share_with == "all":  # every pair drawn each round: exactly every 3rd round measures
-        assert sorted(calls) == [0, 3, 6, 9] and k == n - 1
+        assert sorted(calls) == [0, 3, 6, 9]
 
 
 @pytest.mark.slow

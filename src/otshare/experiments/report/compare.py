@@ -413,7 +413,8 @@ def build_compare_report(root: Path) -> Path:
             f"- rules: {', '.join(plan.get('arms', []))}; seeds: "
             f"{', '.join(map(str, plan.get('seeds', [])))}",
             f"- {base.get('total_steps')} environment steps in all "
-            f"({int(base.get('total_steps', 0)) // n} per task); learner: {learner_summary(algo, hp)}; share with "
+            f"({int(base.get('total_steps', 0)) // n} per task); learner: "
+            f"{learner_summary(algo, hp)}; share with "
             f"{base.get('share_with')}; {base.get('eval_episodes')} evaluation episodes every "
             f"{base.get('eval_every')} steps per task",
             f"- run {plan.get('first_started')} to {plan.get('finished')}, "
