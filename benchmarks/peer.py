@@ -23,7 +23,8 @@ gives, divided by each channel's largest index (otshare's own preprocessing) and
 SB3, whose MLP is 64x64 as ours.
 
 Learners: ``ours:SETTING`` (an otshare learner setting, e.g. ``ours:dqn``, ``ours:thesis``,
-trained by ``otshare.train.train`` with ``--sharing none``); ``sb3-ppo`` (8 environments,
+trained by ``otshare.train.train`` with ``--sharing none``; ``ours:SETTING+FIELD=VALUE...``
+changes fields of the setting's hyper-parameters, e.g. ``ours:minigrid-dqn+count_bonus=0.01``); ``sb3-ppo`` (8 environments,
 256-step rollouts, SB3's other defaults); ``sb3-dqn`` (replay 100k, train every 4 steps, epsilon
 over 30% of the run, SB3's other defaults), the settings of issue 17's measurement.
 
@@ -88,14 +89,41 @@ def evaluate(act, task: str, seed: int, episodes: int) -> float:
     return total / episodes
 
 
+def setting_of(spec: str):
+    """The learner setting ``spec`` names: ``NAME`` or ``NAME+FIELD=VALUE+...`` (VALUE a Python
+    literal), the named setting with those hyper-parameters changed.
+
+    >>> setting_of("minigrid-dqn+count_bonus=0.01").hp.count_bonus
+    0.01
+    """
+    import ast
+    import dataclasses
+
+    from otshare.agents.settings import learner_setting
+
+    name, *changes = spec.split("+")
+    setting = learner_setting(name)
+    fields = {f.name for f in dataclasses.fields(setting.hp)}
+    values = {}
+    for change in changes:
+        field, sep, value = change.partition("=")
+        if not sep or field not in fields:
+            raise SystemExit(f"peer.py: {change!r} in {spec!r} is not FIELD=VALUE with FIELD one "
+                             f"of {type(setting.hp).__name__}'s fields")
+        try:
+            values[field] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            raise SystemExit(f"peer.py: {value!r} in {spec!r} is not a Python literal") from None
+    return dataclasses.replace(setting, hp=dataclasses.replace(setting.hp, **values))
+
+
 def run_ours(setting: str, task: str, seed: int, steps: int, every: int, episodes: int,
              greedy: bool) -> list[float]:
-    from otshare.agents.settings import learner_setting
     from otshare.config import TrainConfig
     from otshare.train import train
     from otshare.train.run_dir import read_rows
 
-    config = learner_setting(setting).apply(TrainConfig(
+    config = setting_of(setting).apply(TrainConfig(
         tasks=(task,), sharing="none", seed=seed, total_steps=steps, eval_every=every,
         eval_episodes=episodes, eval_greedy=greedy))
     with tempfile.TemporaryDirectory() as tmp:
@@ -147,9 +175,7 @@ def cache_key(learner: str, task: str, seed: int, steps: int, every: int, episod
     trained anew)."""
     detail = [learner, task, seed, steps, every, episodes, greedy]
     if learner.startswith("ours:"):
-        from otshare.agents.settings import learner_setting
-
-        setting = learner_setting(learner.split(":", 1)[1])
+        setting = setting_of(learner.split(":", 1)[1])
         detail.append(repr(setting))
     digest = hashlib.sha256(repr(detail).encode()).hexdigest()[:10]
     return f"{learner.replace(':', '-')}_{task}_s{seed}_{steps}_{digest}.json"

@@ -77,6 +77,9 @@ def _replay(cfg) -> None:
         raise ValueError(f"{name}.learning_starts must be >= 0, got {cfg.learning_starts}")
     if not 0.0 < cfg.tau <= 1.0:
         raise ValueError(f"{name}.tau must be in (0, 1], got {cfg.tau}")
+    if not cfg.count_bonus >= 0.0:
+        raise ValueError(f"{name}.count_bonus must be >= 0 (0: no exploration bonus), got "
+                         f"{cfg.count_bonus}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,6 +100,8 @@ class SACConfig:
     """Environments per task, stepped together each round (batched acting; used by trainers)."""
     n_step: int = 1
     """Rewards summed before bootstrapping: 1 is the one-step target (thesis); n > 1 the n-step return, cut at episode ends (used by trainers)."""
+    count_bonus: float = 0.0
+    """Scale beta of the count-based exploration bonus beta / sqrt(N(s')) added to every stored reward (Tang et al. 2017; otshare.train.novelty); 0: none (used by trainers)."""
     gamma: float = 0.99
     """Discount factor."""
     q_lr: float = 2e-3
@@ -213,6 +218,8 @@ class DQNConfig:
     """Environments per task, stepped together each round (batched acting; used by trainers)."""
     n_step: int = 3
     """Rewards summed before bootstrapping, cut at episode ends (used by trainers)."""
+    count_bonus: float = 0.0
+    """Scale beta of the count-based exploration bonus beta / sqrt(N(s')) added to every stored reward (Tang et al. 2017; otshare.train.novelty); 0: none (used by trainers)."""
     gamma: float = 0.99
     """Discount factor."""
     learning_rate: float = 5e-4

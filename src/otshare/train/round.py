@@ -43,6 +43,7 @@ from otshare.agents.config import updates_due
 from otshare.sharing.labels import Relabel, label_shared, record_info
 from otshare.sharing.rules import RuleInputs, SharingRule
 from otshare.train.buffer import Transitions, add, sample, sample_field
+from otshare.train.novelty import count_bonus, new_counts
 from otshare.train.tasks import agent_position, episode_success
 
 __all__ = ["AlignMemory", "ReplaySteps", "RoundContext", "act_and_store", "align_memory",
@@ -256,7 +257,9 @@ def to_batch(learner: ModuleType, t: Transitions, gamma: float | None = None):
 
 def act_and_store(state, ctx: RoundContext) -> None:
     """Step 1 of a round: every env of every agent steps once (``state.streams`` per task; the
-    agent acts on them in one batch); the transitions are stored in the task's buffer."""
+    agent acts on them in one batch); the transitions are stored in the task's buffer, their
+    rewards with the learner's count bonus (``count_bonus``, :mod:`otshare.train.novelty`) if
+    it has one; the episode returns are the env's rewards alone."""
     m, streams, relabel = len(state.envs), state.streams, ctx.relabel
     if state.agent_step < ctx.hp.learning_starts:
         actions = state.rng.integers(0, ctx.n_actions, size=m)
@@ -287,9 +290,14 @@ def act_and_store(state, ctx: RoundContext) -> None:
             state.ep_return[k] = 0.0
             current[k], info = env.reset()
         new_pos[k] = agent_position(info)
+    stored = reward  # the env's reward, plus the exploration bonus if the learner has one
+    if ctx.hp.count_bonus > 0:
+        if state.visit_counts is None:
+            state.visit_counts = new_counts(state.n_tasks)
+        stored = reward + count_bonus(state.visit_counts, next_obs, streams, ctx.hp.count_bonus)
     state.buffers = add(
         state.buffers,
-        Transitions(state.obs, actions.astype(np.int32), reward, next_obs, terminated,
+        Transitions(state.obs, actions.astype(np.int32), stored, next_obs, terminated,
                     state.pos, info_rec),
         ended, ctx.hp.n_step, ctx.hp.gamma, streams,
     )

@@ -47,6 +47,10 @@ class RunState:
     align_memory: AlignMemory | None = None
     """The align rule's last measured cosines (``AlignConfig.every``); None until the rule
     first measures, and in checkpoints written before this field existed."""
+    visit_counts: np.ndarray | None = None
+    """Per task, the visits of each observation bucket of the count bonus
+    (:mod:`otshare.train.novelty`); None without the bonus, and in checkpoints written before
+    this field existed."""
 
     @property
     def n_tasks(self) -> int:
