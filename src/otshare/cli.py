@@ -280,7 +280,7 @@ class Compare:
     """Compare sharing rules on one task set: every rule x seed, then compare.md with CIs and verdicts.
 
     Give the tasks with --tasks (and their groups with --groups) or take a built-in --suite
-    (mt3, mt5, families, conflict, rooms, swap, sizes; docs/compare.md), whose tasks, groups,
+    (mt3, mt5, families, conflict, rooms, swap, sizes, traps; docs/compare.md), whose tasks, groups,
     learner and budget are the defaults that flags override. Every train flag applies to all runs, except --sharing,
     --share-reward and --seed, which compare sets per run from --rules, --share-rewards and
     --seeds (so they are not flags of compare). Needs at least two tasks. Finished runs are
@@ -289,7 +289,7 @@ class Compare:
 
     config: Annotated[CompareRunConfig, tyro.conf.arg(name="")]
     suite: Optional[str] = None
-    """Built-in suite: mt3, mt5 (MOORE's MiniGrid suites), families (known groups), conflict (same observations, different rewards), rooms (small, quick), swap and sizes (held out for judging rules, docs/protection.md)."""
+    """Built-in suite: mt3, mt5 (MOORE's MiniGrid suites), families (known groups), conflict (same observations, different rewards), rooms (small, quick), swap, sizes and traps (held out for judging rules, docs/protection.md)."""
     rules: str = "none,full,ot"
     """Comma-separated rules (none, full, ot, cds, oracle, align), each optionally RULE+LABEL (e.g. ot+relabel)."""
     share_rewards: str = "source"

@@ -42,6 +42,23 @@ def test_target_goal_terminates_with_minigrid_reward(seed, plan):
     assert reward == pytest.approx(1 - 0.9 * len(actions) / 200, abs=1e-12)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_with_wrong_goal_ends_a_wrong_colour_goal_ends_the_episode_unrewarded(seed, plan):
+    env = gym.make(ID, n_goals=2, target_color="red", wrong_goal_ends=True)
+    env.reset(seed=seed)
+    base = env.unwrapped
+    goals = goals_of(base)
+    actions = plan(base, goals["green"], avoid={goals["red"]})
+    walk(env, actions[:-1])
+    _, reward, terminated, truncated, info = env.step(actions[-1])
+    assert terminated and not truncated and reward == 0 and info["agent_pos"] == goals["green"]
+    env.reset(seed=seed)
+    actions = plan(base, goals["red"], avoid={goals["green"]})
+    walk(env, actions[:-1])
+    _, reward, terminated, _, _ = env.step(actions[-1])
+    assert terminated and reward == pytest.approx(1 - 0.9 * len(actions) / 200, abs=1e-12)
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_wrong_colour_goal_is_walkable_and_gives_nothing(seed, plan):
     env = gym.make(ID, n_goals=3, target_color="red")

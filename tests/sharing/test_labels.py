@@ -61,6 +61,18 @@ def test_multicolor_relabel_by_hand():
     np.testing.assert_array_equal(d, [0, 1, 0, 0])
 
 
+def test_trap_room_relabel_ends_on_any_goal_and_rewards_only_the_target():
+    red = _room("OTShare/MultiColorRoom-v0:n_goals=2,target_color=red,wrong_goal_ends=True")
+    info = {"agent_pos": np.array([[2, 3], [4, 4], [1, 1], [4, 4]]),
+            "step_count": np.array([20, 50, 7, 51]),
+            "goal_color": np.array([COLOR_TO_IDX["red"], COLOR_TO_IDX["green"], -1,
+                                    COLOR_TO_IDX["green"]]),
+            "moved": np.array([1, 1, 1, 0])}
+    r, d = _reward_for(red)(info)
+    np.testing.assert_allclose(r, [1 - 0.9 * 20 / 200, 0, 0, 0], rtol=1e-6)
+    np.testing.assert_array_equal(d, [1, 1, 0, 0])
+
+
 def test_goal_room_relabel_by_hand():
     left, right = _room("OTShare/Room-Left-v0"), _room("OTShare/Room-Right-v0")
     # the left room's goal cell (1, 3) and the right room's (5, 3), 7x7 rooms, max_steps 196;

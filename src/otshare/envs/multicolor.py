@@ -4,6 +4,10 @@ An empty walled room with ``n_goals`` goal squares of distinct colours. Goals an
 cell and heading are drawn at random on every reset. Only the goal of ``target_color`` ends the
 episode, with MiniGrid's reward ``1 - 0.9 * step_count / max_steps``; the other goals can be walked
 over and give reward 0. Episodes are truncated after ``max_steps`` (default 200, the thesis horizon).
+
+With ``wrong_goal_ends=True`` (not in the thesis; the ``traps`` suite of issue 18) a goal of
+another colour ends the episode too, with reward 0: the same step into the same square then ends
+one task rewarded and another not.
 """
 
 from __future__ import annotations
@@ -113,6 +117,8 @@ class MultiColorRoomEnv(MiniGridEnv):
         Side of the room including the outer walls, at least :func:`min_size` ``(n_goals)``.
     max_steps : int, default 200
         Episode length before truncation.
+    wrong_goal_ends : bool, default False
+        Whether a goal of another colour ends the episode (reward 0) instead of being walked over.
     **kwargs
         Passed to ``MiniGridEnv`` (``render_mode``, ``agent_view_size``, ...).
     """
@@ -123,9 +129,13 @@ class MultiColorRoomEnv(MiniGridEnv):
         target_color: str = "red",
         size: int = DEFAULT_SIZE,
         max_steps: int = DEFAULT_MAX_STEPS,
+        wrong_goal_ends: bool = False,
         **kwargs: Any,
     ):
         _check_args(n_goals, target_color, size, max_steps)
+        if not isinstance(wrong_goal_ends, bool):
+            raise ValueError(f"wrong_goal_ends={wrong_goal_ends!r} is invalid; allowed: True or False")
+        self.wrong_goal_ends = wrong_goal_ends
         self.n_goals = n_goals
         self.target_color = target_color
         self.colors = goal_colors(n_goals)
@@ -159,18 +169,23 @@ class MultiColorRoomEnv(MiniGridEnv):
         steps: the episode ends, rewarded, exactly when the step moved the agent onto a goal of
         ``target_color`` (``info_next["moved"]``), whichever room the step was taken in. A turn
         while standing on such a goal (possible in a room with another target, where that goal
-        does not end the episode) is no reward: this room's episode would have ended on entering."""
-        reached = np.asarray(info_next["goal_color"]) == COLOR_TO_IDX[self.target_color]
-        reached &= np.asarray(info_next["moved"]) != 0
-        return goal_reward(reached, info_next["step_count"], self.max_steps)
+        does not end the episode) is no reward: this room's episode would have ended on entering.
+        With ``wrong_goal_ends``, moving onto a goal of any colour ends the episode."""
+        color, moved = np.asarray(info_next["goal_color"]), np.asarray(info_next["moved"]) != 0
+        reached = (color == COLOR_TO_IDX[self.target_color]) & moved
+        reward, terminated = goal_reward(reached, info_next["step_count"], self.max_steps)
+        if self.wrong_goal_ends:
+            terminated = ((color >= 0) & moved).astype(np.float32)
+        return reward, terminated
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        """MiniGrid's step, except that a goal of another colour neither terminates nor rewards."""
+        """MiniGrid's step, except that a goal of another colour does not reward, and does not
+        terminate unless ``wrong_goal_ends``."""
         obs, reward, terminated, truncated, info = super().step(action)
         if terminated:  # only goals terminate in this room, and the agent now stands on one
             cell = self.grid.get(*self.agent_pos)
             if cell.color != self.target_color:
-                terminated, reward = False, 0
+                terminated, reward = self.wrong_goal_ends, 0
         return obs, reward, terminated, truncated, info
 
 

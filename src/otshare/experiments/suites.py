@@ -25,6 +25,10 @@ name           what, and where it comes from
                observations and opposite rewards; within a family one task up to its size.
 ``sizes``      held out (issue 18): one task (an empty room, goal bottom left) at three sizes,
                7x7, 8x8, 9x9, one group: sharing should clearly help.
+``traps``      held out (issue 18, 2026-12-20): two families of two-goal colour rooms (7x7 and
+               8x8) where the goal of the other colour ends the episode unrewarded, targets red
+               and green: across families the same step into the same square ends one task
+               rewarded and the other not, so shared data with its own rewards should hurt.
 =============  ===============================================================================
 
 The held-out suites were defined (2026-12-17) before any rule was run on them, from tasks that
@@ -128,6 +132,11 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
           ("0+1+2",), "sac-stable", 15_000,
           "held out: one empty-room task at three sizes, where sharing should help",
           "otshare (held-out suite of issue 18, defined before any run on it)"),
+    Suite("traps", tuple(f"{_MC}:n_goals=2,target_color={c},size={n},wrong_goal_ends=True"
+                         for c in ("red", "green") for n in (7, 8)),
+          ("0+1", "2+3"), "sac-stable", 15_000,
+          "held out: the other colour's goal is a trap; targets opposite across two families",
+          "otshare (held-out suite of issue 18, defined 2026-12-20 before any run on it)"),
 )}
 """Every built-in suite by name."""
 
