@@ -7,7 +7,8 @@ Run from the repository root (SB3 is an optional extra: ``pip install -e '.[peer
     .venv/bin/python benchmarks/peer.py --tasks MiniGrid-DoorKey-5x5-v0 --learners ours:dqn \
         sb3-ppo sb3-dqn --out benchmarks/results/peer_heldout.json   # tasks not tuned on
 
-It prints one table and writes ``benchmarks/results/peer.json``. Every finished (learner, task,
+It prints one table and writes ``benchmarks/results/peer.json`` (``--out``) and the table as
+Markdown beside it (``peer.md``). Every finished (learner, task,
 seed) run is kept in ``--cache`` (default ``benchmarks/results/peer_runs/``, one JSON each, keyed
 by learner, task, seed, steps, evaluation and the learner's settings): a killed benchmark loses
 only the run in progress, and learners can be run in separate processes (``--learners sb3-ppo
@@ -242,6 +243,36 @@ def summary(curves: list[list[float]]) -> dict:
             "unstable_seeds": sum(f > STABLE_FALL for f in falls)}
 
 
+def _fmt(c: dict) -> str:
+    if c["low"] is None:
+        return f"{c['estimate']:.3f} [CI not computed]"
+    return f"{c['estimate']:.3f} [{c['low']:.3f}, {c['high']:.3f}]"
+
+
+def markdown(results: dict, header: str) -> str:
+    """The table as Markdown (one row per task and learner, as the reports under docs/results
+    show it), below the comment line ``header``.
+
+    >>> r = {"final": {"estimate": 0.5, "low": 0.25, "high": 0.75}, "auc": {"estimate": 0.2,
+    ...      "low": None, "high": None}, "final_per_seed": [0.25, 0.75], "wall_s": [10.0, 30.0],
+    ...      "unstable_seeds": 0}
+    >>> print(markdown({"MiniGrid-X-v0": {"sb3-ppo": r}}, "h").splitlines()[-1])
+    | X | sb3-ppo | 0.500 [0.250, 0.750] | 0.200 [CI not computed] | 0.25, 0.75 | 20 | 0 of 2 |
+    """
+    lines = [f"<!-- {header} -->",
+             "| task | learner | final [95% CI] | AUC [95% CI] | final per seed | s per run "
+             f"| seeds falling > {STABLE_FALL} after {STABLE_LEVEL} |",
+             "|---|---|---|---|---|---|---|"]
+    for task, by in results.items():
+        name = task.removeprefix("MiniGrid-").removesuffix("-v0")
+        for learner, r in by.items():
+            seeds = ", ".join(f"{x:.2f}" for x in r["final_per_seed"])
+            lines.append(f"| {name} | {learner} | {_fmt(r['final'])} | {_fmt(r['auc'])} | "
+                         f"{seeds} | {np.mean(r['wall_s']):.0f} | {r['unstable_seeds']} of "
+                         f"{len(r['wall_s'])} |")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
@@ -296,18 +327,20 @@ def main() -> None:
           f"falls>{STABLE_FALL}")
     for task, by in results.items():
         for learner, r in by.items():
-            def fmt(c):
-                if c["low"] is None:
-                    return f"{c['estimate']:.3f} [CI not computed]"
-                return f"{c['estimate']:.3f} [{c['low']:.3f}, {c['high']:.3f}]"
-            print(f"{task:32s} {learner:18s} {fmt(r['final']):26s} {fmt(r['auc']):26s} "
+            print(f"{task:32s} {learner:18s} {_fmt(r['final']):26s} {_fmt(r['auc']):26s} "
                   f"{np.mean(r['wall_s']):5.0f} {r['unstable_seeds']}/{len(r['wall_s'])}")
     for t in targets:
         print(f"target: {t['name']}: {t['value']} (target {t['target']}, met: {t['met']})")
-    write_result(args.out, {**result_header("peer", "python benchmarks/peer.py", args.quick),
+    command = " ".join(["python benchmarks/peer.py", *sys.argv[1:]])
+    write_result(args.out, {**result_header("peer", command, args.quick),
                             "steps": args.steps, "seeds": args.seeds, "eval_every": every,
                             "episodes": args.episodes, "greedy": greedy, "results": results,
                             "targets": targets})
+    table = args.out.with_suffix(".md")
+    table.write_text(markdown(results, f"{args.out.name}: steps {args.steps}, seeds "
+                                       f"{args.seeds}, eval every {every}, {args.episodes} "
+                                       f"episodes, greedy {greedy}"))
+    print(f"wrote {table}")
 
 
 if __name__ == "__main__":
