@@ -190,46 +190,69 @@ def group_ids(run: Path) -> np.ndarray:
     return ids
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", type=Path, help="finished run folders of one arm")
-    parser.add_argument("--draws", type=int, default=50, help="draws per pair (sliced candidates)")
-    parser.add_argument("--slow-draws", type=int, default=20,
-                        help="draws per pair for exact W_1 and the debiased Sinkhorn divergence")
-    parser.add_argument("--groups", default=None,
-                        help="declared groups, e.g. 0+1,2+3 (default: from each run's config)")
-    parser.add_argument("--out", type=Path, required=True, help="JSON to write")
-    args = parser.parse_args(argv)
-    results = []
-    for k, run in enumerate(args.runs):
-        if not (run / "checkpoint.pkl").exists():
-            print(f"ot_screen: {run} has no checkpoint.pkl; give finished run folders",
-                  file=sys.stderr)
-            return 2
-        if args.groups:
-            members = [list(map(int, g.split("+"))) for g in args.groups.split(",")]
-            ids = np.zeros(sum(map(len, members)), int)
-            for g, m in enumerate(members):
-                ids[m] = g
-        else:
-            ids = group_ids(run)
-        print(f"[{k + 1}/{len(args.runs)}] {run}", flush=True)
-        results.append(screen_run(run, ids, args.draws, args.slow_draws, seed=k))
-    names = list(results[0]["candidates"])
+def run_seed(run: Path) -> int:
+    """The screen's random seed for a run: the run's own seed (from its config), so that a run
+    screened alone or among others draws the same batches."""
+    return int(json.loads((run / "config.json").read_text()).get("seed", 0))
+
+
+def parse_groups(text: str) -> np.ndarray:
+    """``"0+1,2+3"`` -> the group id of every task, ``[0, 0, 1, 1]``."""
+    members = [list(map(int, g.split("+"))) for g in text.split(",")]
+    ids = np.zeros(sum(map(len, members)), int)
+    for g, m in enumerate(members):
+        ids[m] = g
+    return ids
+
+
+def summarise(results: list[dict]) -> dict:
+    """Every candidate's rank correlations averaged over runs; prints them as a table."""
     summary = {}
-    print("\n| candidate | rank correlation (ratio) | (row-normalised) | per run |")
-    print("|---|---|---|---|")
-    for name in names:
+    print("\n| candidate | rank correlation (ratio) | (row-normalised) | per run (ratio) "
+          "| per run (row-normalised) |")
+    print("|---|---|---|---|---|")
+    for name in results[0]["candidates"]:
         rc = [r["candidates"][name]["rank_correlation"] for r in results]
         rn = [r["candidates"][name]["rank_correlation_row_normalised"] for r in results]
         summary[name] = {"rank_correlation": float(np.nanmean(rc)),
                          "rank_correlation_row_normalised": float(np.nanmean(rn)),
                          "per_run": rc, "per_run_row_normalised": rn}
         print(f"| {name} | {np.nanmean(rc):.3f} | {np.nanmean(rn):.3f} | "
-              f"{', '.join(f'{v:.2f}' for v in rc)} |")
+              f"{', '.join(f'{v:.2f}' for v in rc)} | {', '.join(f'{v:.2f}' for v in rn)} |")
+    return summary
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path,
+                        help="finished run folders of one arm (or, with --combine, JSON files "
+                             "this script wrote)")
+    parser.add_argument("--draws", type=int, default=50, help="draws per pair (sliced candidates)")
+    parser.add_argument("--slow-draws", type=int, default=20,
+                        help="draws per pair for exact W_1 and the debiased Sinkhorn divergence")
+    parser.add_argument("--groups", default=None,
+                        help="declared groups, e.g. 0+1,2+3 (default: from each run's config)")
+    parser.add_argument("--combine", action="store_true",
+                        help="the inputs are this script's JSON outputs: summarise their runs "
+                             "together (each run's batches depend only on its own seed)")
+    parser.add_argument("--out", type=Path, required=True, help="JSON to write")
+    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    results = []
+    for k, run in enumerate(args.runs):
+        if args.combine:
+            results += json.loads(run.read_text())["runs"]
+            continue
+        if not (run / "checkpoint.pkl").exists():
+            print(f"ot_screen: {run} has no checkpoint.pkl; give finished run folders",
+                  file=sys.stderr)
+            return 2
+        ids = parse_groups(args.groups) if args.groups else group_ids(run)
+        print(f"[{k + 1}/{len(args.runs)}] {run}", flush=True)
+        results.append(screen_run(run, ids, args.draws, args.slow_draws, seed=run_seed(run)))
+    summary = summarise(results)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"command": " ".join(["python", "scripts/ot_screen.py"]
-                                                        + (argv or sys.argv[1:])),
+    args.out.write_text(json.dumps({"command": " ".join(["python", "scripts/ot_screen.py"] + argv),
                                     "summary": summary, "runs": results}, indent=1))
     print(f"wrote {args.out}")
     return 0

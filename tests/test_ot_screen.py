@@ -96,6 +96,11 @@ def test_main_writes_the_table_and_refuses_an_unfinished_run(tmp_path, capsys):
     summary = json.loads(out.read_text())["summary"]
     assert summary["sliced"]["rank_correlation"] > 0.8
     assert "| sliced |" in capsys.readouterr().out
+    # screened alone or combined from its JSON, a run gives the same figures
+    again = tmp_path / "again.json"
+    assert ot_screen.main([str(out), str(out), "--combine", "--out", str(again)]) == 0
+    combined = json.loads(again.read_text())["summary"]["sliced"]
+    assert combined["per_run"] == 2 * summary["sliced"]["per_run"]
     (tmp_path / "empty").mkdir()
     assert ot_screen.main([str(tmp_path / "empty"), "--out", str(out)]) == 2
     assert "no checkpoint.pkl" in capsys.readouterr().err
