@@ -58,3 +58,48 @@ def test_a_rule_must_declare_what_it_needs(monkeypatch):
     monkeypatch.setitem(rules.RULES, "bad", lambda options: (lambda inputs, rng: None))
     with pytest.raises(ValueError, match="declare needs"):
         make_rule("bad")
+
+
+def _batches(rng, shift):
+    return rng.normal(shift, 1.0, size=(256, 6)).astype(np.float32)
+
+
+def test_ot_by_partners_gives_the_nearest_partner_full_weight_and_the_far_one_less():
+    # receiver 0; partner 1 draws from the receiver's own distribution, partner 2 from one
+    # shifted by 4 standard deviations; the thesis weight of 2 is small, of 1 near 1
+    from otshare.sharing.rules import OTConfig
+
+    rng = np.random.default_rng(0)
+    own, second = _batches(rng, 0.0), _batches(rng, 0.0)
+    near, far = _batches(rng, 0.0), _batches(rng, 4.0)
+    feats = dict(own=np.stack([own, own]), own_second=np.stack([second, second]),
+                 shared=np.stack([near, far]), receiver=[0, 0], other=[1, 2])
+    thesis = make_rule("ot")(rule_inputs(**feats), np.random.default_rng(1))
+    rule = make_rule("ot", ot=OTConfig(normalise="partners"))
+    assert rule.needs == {"features", "history"}
+    # no history yet: each weight is measured against itself
+    first = rule(rule_inputs(**feats, history=np.full((3, 3), np.nan)), np.random.default_rng(1))
+    np.testing.assert_allclose(first.weight, [1.0, 1.0])
+    np.testing.assert_allclose(first.measured, thesis.weight)  # what the trainer folds
+    # with partner 1's mean near 1 on record, partner 2 keeps its thesis weight, scaled by it
+    history = np.full((3, 3), np.nan)
+    history[0, 1], history[0, 2] = thesis.weight
+    later = rule(rule_inputs(**feats, history=history), np.random.default_rng(1))
+    assert thesis.weight[0] > 0.8 and thesis.weight[1] < 0.3
+    np.testing.assert_allclose(later.weight, [1.0, thesis.weight[1] / thesis.weight[0]])
+    # another receiver's record does not count
+    other_row = np.full((3, 3), np.nan)
+    other_row[1, 0] = 5.0
+    alone = rule(rule_inputs(**feats, history=other_row), np.random.default_rng(1))
+    np.testing.assert_allclose(alone.weight, [1.0, 1.0])
+
+
+def test_ot_without_normalise_is_the_thesis_weight_and_needs_no_history():
+    rule = make_rule("ot")
+    assert rule.needs == {"features"}
+    rng = np.random.default_rng(0)
+    own, second, far = _batches(rng, 0.0), _batches(rng, 0.0), _batches(rng, 4.0)
+    dec = rule(rule_inputs(own=own[None], own_second=second[None], shared=far[None]),
+               np.random.default_rng(1))
+    assert dec.measured is None
+    np.testing.assert_allclose(dec.weight, np.clip(dec.d_self / dec.d_share, 0, 1))

@@ -607,3 +607,63 @@ def test_the_trainer_builds_its_rule_with_the_run_s_ot_options(tmp_path, monkeyp
     t = np.array([0.0, 0.3, 0.0, 0.0], np.float32)
     dec = rule(sharing_rules.rule_inputs(x, x + 2 * t, x + t), np.random.default_rng(1))
     np.testing.assert_allclose(dec.weight, 2.0, rtol=1e-4)
+
+
+class _HistoryRule:
+    """A rule that needs ``history``: weight 1, and it measures the round's index for every
+    pair, so the mean it should be handed for a pair is the mean of the earlier rounds that
+    drew that pair."""
+
+    needs = frozenset({"history"})
+
+    def __init__(self):
+        self.inputs = []
+
+    def __call__(self, inputs, rng):
+        self.inputs.append(inputs)
+        k = len(inputs.receiver)
+        r = float(len(self.inputs) - 1)
+        return ShareDecision(np.ones(k), np.full(k, np.nan), np.full(k, np.nan), np.full(k, r))
+
+
+@pytest.mark.parametrize("share_with", ["random", "all"])
+def test_a_rule_that_needs_history_is_handed_the_means_of_earlier_rounds(
+        share_with, tmp_path, monkeypatch):
+    n, rounds = 3, 8
+    rule = _HistoryRule()
+    monkeypatch.setitem(sharing_rules.RULES, "stub", lambda config: rule)
+    config = dataclasses.replace(_config(n, share_with=share_with),
+                                 total_steps=n * (L + rounds - 1))
+    _run(config, tmp_path / "run")
+    assert len(rule.inputs) == rounds
+    drawn = {}  # (receiver, other) -> the rounds that drew it, before the current one
+    for r, inputs in enumerate(rule.inputs):
+        assert inputs.own.shape[1] == 0 and inputs.q_own is None  # only what it needs
+        history = inputs.history
+        for i in range(n):
+            for j in range(n):
+                if (i, j) in drawn:
+                    assert history[i, j] == pytest.approx(np.mean(drawn[(i, j)])), (r, i, j)
+                else:  # never drawn before this round (the diagonal never)
+                    assert np.isnan(history[i, j]), (r, i, j)
+        for i, j in zip(inputs.receiver.tolist(), inputs.other.tolist()):
+            drawn.setdefault((i, j), []).append(r)
+    assert any(len(v) > 1 for v in drawn.values())  # some mean is over several rounds
+
+
+@pytest.mark.slow
+def test_a_run_of_ot_by_partners_resumes_to_the_uninterrupted_rows(tmp_path, read_rows,
+                                                                   kill_and_resume):
+    # the pairs' running means are in the checkpoint: after a kill at step 10 the run weighs
+    # each pair as the uninterrupted run does (without them, the first rounds after the resume
+    # would give every receiver's partner weight 1)
+    config = TrainConfig(tasks=tasks(3), sharing="ot", seed=4, total_steps=3 * 24,
+                         eval_every=5, eval_episodes=1,
+                         ot=sharing_rules.OTConfig(normalise="partners"),
+                         sac=sac.SACConfig(buffer_size=32, batch_size=B, learning_starts=L))
+    train(config, tmp_path / "whole", progress=False)
+    kill_and_resume(config, tmp_path / "killed", 10)
+    got = read_rows(tmp_path / "killed" / "sharing.csv", timing=False)
+    want = read_rows(tmp_path / "whole" / "sharing.csv", timing=False)
+    assert len(want) > 3 and got == want
+    assert len({r["share_weight"] for r in want}) > 2  # weights vary: the check can fail

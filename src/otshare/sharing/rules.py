@@ -30,26 +30,32 @@ __all__ = [
 
 DistanceName = Literal["sliced", "max_sliced", "sinkhorn", "exact"]
 Features = Literal["obs", "position"]
+Normalise = Literal["none", "partners"]
 
 
 class ShareDecision(NamedTuple):
     """A rule's output for k (receiver, other task) pairs.
 
     ``weight`` is (k,), one weight for every sample of a pair's shared batch, or (k, B), one per
-    sample; ``d_self`` and ``d_share`` are (k,), the distances used (NaN where none).
+    sample; ``d_self`` and ``d_share`` are (k,), the distances used (NaN where none). ``measured``
+    is (k,) or None: what a rule that needs ``history`` measured for each pair this round, which
+    the trainer folds into the pair's running mean (:data:`NEEDS`).
     """
 
     weight: np.ndarray
     d_self: np.ndarray
     d_share: np.ndarray
+    measured: np.ndarray | None = None
 
 
-NEEDS = frozenset({"features", "q_values", "alignment"})
+NEEDS = frozenset({"features", "q_values", "alignment", "history"})
 """What a rule may declare in its ``needs`` (the trainer computes nothing a rule does not need):
 ``features``, the state features of the receiver's two own batches and of the shared batch;
 ``q_values``, the receiver's Q on its own batch and on the shared batch; ``alignment``, the
 cosine between the receiver's critic-loss gradient on its own batch and on a second own batch,
-and on the shared batch (with the rewards the share update will use)."""
+and on the shared batch (with the rewards the share update will use); ``history``, the running
+mean, per (receiver, partner) pair over the run so far, of what the rule returned as
+``ShareDecision.measured`` (:func:`otshare.train.round.fold_history`)."""
 
 
 class RuleInputs(NamedTuple):
@@ -73,6 +79,10 @@ class RuleInputs(NamedTuple):
         parameters, after the round's self update; ``own`` is the batch of that self update,
         ``second`` another batch of the receiver's buffer, ``shared`` the shared batch with the
         reward label of the run. None unless the rule needs ``alignment``.
+    history : float array, shape (n_tasks, n_tasks), or None
+        ``history[i, j]``: the running mean of the rule's ``measured`` value for receiver ``i``
+        and partner ``j`` over the rounds before this one (NaN where the pair was never drawn).
+        None unless the rule needs ``history``.
     """
 
     receiver: np.ndarray
@@ -85,10 +95,11 @@ class RuleInputs(NamedTuple):
     groups: np.ndarray | None = None
     align_self: np.ndarray | None = None
     align_share: np.ndarray | None = None
+    history: np.ndarray | None = None
 
 
 def rule_inputs(own, own_second, shared, receiver=None, other=None, q_own=None, q_shared=None,
-                groups=None, align_self=None, align_share=None) -> RuleInputs:
+                groups=None, align_self=None, align_share=None, history=None) -> RuleInputs:
     """:class:`RuleInputs` with defaults for what is not given: pairs ``(0, 1), (1, 2), ...``,
     no Q-values or alignments, every task its own group."""
     k = len(own)
@@ -97,7 +108,7 @@ def rule_inputs(own, own_second, shared, receiver=None, other=None, q_own=None, 
     if groups is None:
         groups = np.arange(max(int(receiver.max(initial=0)), int(other.max(initial=0))) + 1)
     return RuleInputs(receiver, other, own, own_second, shared, q_own, q_shared,
-                      np.asarray(groups), align_self, align_share)
+                      np.asarray(groups), align_self, align_share, history)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,6 +127,8 @@ class OTConfig:
     """Upper clip of the ot weight."""
     direction_pool: int = 0
     """0: fresh sliced directions every update (thesis); N > 0: pick them from N unit vectors drawn once per run (faster)."""
+    normalise: Normalise = "none"
+    """none: the thesis weight; partners: the weight divided by the receiver's largest running-mean weight over its partners, so its nearest partner counts max_weight (docs/train.md)."""
 
     def __post_init__(self) -> None:
         if not checks.active():  # parsing the command line: checked once parsed
@@ -134,6 +147,8 @@ class OTConfig:
             raise ValueError(f"max_weight must be > 0, got {self.max_weight}")
         if self.direction_pool < 0:
             raise ValueError(f"direction_pool must be >= 0, got {self.direction_pool}")
+        if self.normalise not in ("none", "partners"):
+            raise ValueError(f"ot normalise must be none or partners; got {self.normalise!r}")
 
 
 SharingConfig = OTConfig
@@ -363,15 +378,38 @@ def ot_weight(d_self: np.ndarray, d_share: np.ndarray, max_weight: float) -> np.
     return np.where(d_share > 0, np.clip(d_self / safe, 0.0, max_weight), max_weight)
 
 
+def partner_normalised(weight: np.ndarray, receiver: np.ndarray, history: np.ndarray,
+                       max_weight: float) -> np.ndarray:
+    """``max_weight * w / max(w, max_j history[i, j])`` per pair (receiver ``i``, weight ``w``):
+    each receiver's weights measured against its best partner so far (the running means of
+    earlier rounds, NaN where never drawn, ignored), so that the partner it is nearest to counts
+    ``max_weight`` and the others in proportion; a weight of 0 stays 0.
+
+    >>> h = np.array([[np.nan, 0.4, 0.2], [0.1, np.nan, np.nan], [np.nan] * 3])
+    >>> partner_normalised(np.array([0.2, 0.5, 0.05, 0.3]), np.array([0, 0, 1, 2]), h, 1.0)
+    array([0.5, 1. , 0.5, 1. ])
+    """
+    weight = np.asarray(weight, np.float64)
+    rows = np.asarray(history, np.float64)[np.asarray(receiver)]
+    best = np.where(np.isnan(rows), 0.0, rows).max(axis=1)  # weights are >= 0
+    scale = np.maximum(best, weight)
+    return np.where(scale > 0, max_weight * weight / np.where(scale > 0, scale, 1.0), 0.0)
+
+
 def _ot(options: RuleOptions) -> SharingRule:
     config = options.ot
     distance = DISTANCES[config.distance](config)
+    by_partners = config.normalise == "partners"
 
     def rule(inputs: RuleInputs, rng):
         d_self, d_share = distance(inputs.own, inputs.own_second, inputs.shared, rng)
-        return ShareDecision(ot_weight(d_self, d_share, config.max_weight), d_self, d_share)
+        weight = ot_weight(d_self, d_share, config.max_weight)
+        if not by_partners:
+            return ShareDecision(weight, d_self, d_share)
+        return ShareDecision(partner_normalised(weight, inputs.receiver, inputs.history,
+                                                config.max_weight), d_self, d_share, weight)
 
-    rule.needs = frozenset({"features"})
+    rule.needs = frozenset({"features", "history"} if by_partners else {"features"})
     return rule
 
 

@@ -46,7 +46,7 @@ from otshare.train.buffer import Transitions, add, sample, sample_field
 from otshare.train.novelty import count_bonus, new_counts
 from otshare.train.tasks import agent_position, episode_success
 
-__all__ = ["AlignMemory", "ReplaySteps", "RoundContext", "act_and_store", "align_memory",
+__all__ = ["AlignMemory", "PairHistory", "fold_history", "new_pair_history", "pair_history", "ReplaySteps", "RoundContext", "act_and_store", "align_memory",
            "alignment_due", "new_align_memory", "overlap_rule", "play_round", "replay_steps",
            "stack", "update_round"]
 
@@ -179,6 +179,54 @@ class AlignMemory:
     self_cos: np.ndarray
     share_cos: np.ndarray
     rounds: int = 0
+
+
+@dataclasses.dataclass
+class PairHistory:
+    """Running means, per (receiver, partner) pair, of what a rule that needs ``history``
+    returned as ``ShareDecision.measured`` (part of the run's checkpoint): ``mean[i, j]`` (NaN:
+    never drawn) over ``count[i, j]`` rounds (:func:`fold_history`)."""
+
+    mean: np.ndarray
+    count: np.ndarray
+
+
+HISTORY_STEP = 0.02
+"""The least step of :func:`fold_history`'s running mean: a plain mean over a pair's first 50
+rounds, then an exponential one over about its last 50, so that it follows a policy that
+changes (fixed, not tuned: docs/train.md)."""
+
+
+def new_pair_history(n: int) -> PairHistory:
+    """Nothing measured yet, for ``n`` tasks."""
+    return PairHistory(np.full((n, n), np.nan), np.zeros((n, n), np.int64))
+
+
+def fold_history(history: PairHistory, receivers: np.ndarray, others: np.ndarray,
+                 measured: np.ndarray) -> None:
+    """Fold one round's ``measured`` values (one per pair, in place) into ``history``: the
+    running mean moves by ``max(1 / count, HISTORY_STEP)`` of the difference. A pair drawn twice
+    in a round is folded once per draw, in order.
+
+    >>> h = new_pair_history(2)
+    >>> fold_history(h, np.array([0]), np.array([1]), np.array([0.5]))
+    >>> fold_history(h, np.array([0]), np.array([1]), np.array([0.1]))
+    >>> float(h.mean[0, 1]), int(h.count[0, 1]), bool(np.isnan(h.mean[1, 0]))
+    (0.3, 2, True)
+    """
+    for i, j, value in zip(receivers, others, np.asarray(measured, np.float64)):
+        history.count[i, j] += 1
+        old = 0.0 if np.isnan(history.mean[i, j]) else history.mean[i, j]
+        step = max(1.0 / history.count[i, j], HISTORY_STEP)
+        history.mean[i, j] = old + step * (value - old)
+
+
+def pair_history(state) -> PairHistory:
+    """The run's :class:`PairHistory`, made empty on first use (a checkpoint written before it
+    existed holds None)."""
+    if state.pair_history is None:
+        state.pair_history = new_pair_history(state.n_tasks)
+    return state.pair_history
 
 
 def new_align_memory(n: int) -> AlignMemory:
@@ -349,6 +397,8 @@ def update_round(state, ctx: RoundContext) -> dict:
         for p in range(k * n):
             state.window.add_share(int(receivers[p]), int(others[p]), float(per_pair[p]),
                                    float(dec.d_self[p]), float(dec.d_share[p]))
+        if "history" in needs:  # after the rule: a round's weights use the rounds before it
+            fold_history(pair_history(state), receivers, others, dec.measured)
     if weights.any():
         if share_batches is None:
             share_batches = labelled_batches(ctx, shared, receivers, k, n)
@@ -417,8 +467,9 @@ def rule_inputs(state, ctx: RoundContext, own: Transitions, shared: Transitions,
         align_self = memory.self_cos[receivers, others]
         align_share = memory.share_cos[receivers, others]
         memory.rounds += 1
+    history = pair_history(state).mean.copy() if "history" in needs else None
     return RuleInputs(receivers, others, f_own, f_own_second, f_shared, q_own, q_shared,
-                      ctx.groups, align_self, align_share)
+                      ctx.groups, align_self, align_share, history)
 
 
 def other_tasks(n: int, mode: str, rng: np.random.Generator) -> np.ndarray:

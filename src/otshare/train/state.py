@@ -16,7 +16,7 @@ from otshare.seeds import env_seed, restart_seed
 from otshare.sharing.labels import Relabel
 from otshare.train import run_dir
 from otshare.train.buffer import ReplayBuffers, init_buffers
-from otshare.train.round import AlignMemory, stack
+from otshare.train.round import AlignMemory, PairHistory, stack
 from otshare.train.tasks import agent_position, check_spaces, make_task_env
 from otshare.train.window import Window, new_window
 
@@ -47,6 +47,10 @@ class RunState:
     align_memory: AlignMemory | None = None
     """The align rule's last measured cosines (``AlignConfig.every``); None until the rule
     first measures, and in checkpoints written before this field existed."""
+    pair_history: PairHistory | None = None
+    """Running means per (receiver, partner) pair of a rule that needs ``history`` (e.g. ``ot``
+    with ``normalise=partners``); None until such a rule first runs, and in checkpoints written
+    before this field existed."""
     visit_counts: np.ndarray | None = None
     """Per task, the visits of each observation bucket of the count bonus
     (:mod:`otshare.train.novelty`); None without the bonus, and in checkpoints written before
