@@ -73,23 +73,26 @@ from sac_update import machine, result_header, write_result  # noqa: E402
 TARGET = 0.10
 
 
-ARMS = ("full", "ot", "cds", "full+relabel", "align", "align@8")
-"""The rules timed; ``full`` is the baseline of every ratio. ``RULE@M`` is the rule with
-``--align.every M`` (the gradients measured every M-th round)."""
+ARMS = ("full", "ot", "ot@partners", "cds", "full+relabel", "align", "align@8")
+"""The rules timed; ``full`` is the baseline of every ratio. ``align@M`` is the rule with
+``--align.every M`` (the gradients measured every M-th round), ``ot@partners`` the ot rule
+with ``--ot.normalise partners``."""
 
 
 def _config(n_tasks: int, arm: str, agent_steps: int):
     from otshare.config import TrainConfig
     from otshare.experiments.presets import multicolor_task_labels
 
-    from otshare.sharing.rules import AlignConfig
+    from otshare.sharing.rules import AlignConfig, OTConfig
 
     rule, _, label = arm.partition("+")
-    rule, _, every = rule.partition("@")
+    rule, _, option = rule.partition("@")
+    every = int(option) if option.isdigit() else 1
+    normalise = option if option and not option.isdigit() else "none"
     labels = multicolor_task_labels(n_tasks)
     return TrainConfig(tasks=labels, sharing=rule, share_reward=label or "source", seed=0,
                        total_steps=agent_steps * n_tasks, eval_every=10**9, eval_episodes=1,
-                       align=AlignConfig(every=int(every or 1)))
+                       align=AlignConfig(every=every), ot=OTConfig(normalise=normalise))
 
 
 def rule_host_time(n_tasks: int, repeats: int) -> dict:
