@@ -46,20 +46,6 @@ def median_cost(x: np.ndarray) -> float:
     return max(float(np.median(ot.dist(x, x, metric="euclidean"))), 1e-6)
 
 
-def exact_pair(own, second, shared, rng) -> tuple[float, float]:
-    """Exact W_1 (POT's network simplex) of own to second and to shared."""
-    import ot
-
-    del rng
-    a = np.full(len(own), 1.0 / len(own))
-
-    def w1(y):
-        m = ot.dist(own.astype(np.float64), y.astype(np.float64), metric="euclidean")
-        return float(ot.emd2(a, np.full(len(y), 1.0 / len(y)), m))
-
-    return w1(second), w1(shared)
-
-
 def debiased_sinkhorn_pair(own, second, shared, rng) -> tuple[float, float]:
     """The debiased Sinkhorn divergence S_eps (Feydy et al. 2019; POT's
     ``empirical_sinkhorn_divergence``) on Euclidean cost, eps = 0.05 x the own batch's median
@@ -107,6 +93,7 @@ def screen_run(root: Path, groups: np.ndarray, draws: int, slow_draws: int,
     n = data.obs.shape[0]
     rng = np.random.default_rng(seed)
     sliced = DISTANCES["sliced"](OTConfig())
+    exact = DISTANCES["exact"](OTConfig())  # W_1 by POT's network simplex, as --ot.distance exact
     rewarded = [np.flatnonzero(data.reward[t, :size] > 0) for t in range(n)]
     pairs = [(i, j) for i in range(n) for j in range(n) if i != j]
     names = ("sliced", "exact", "debiased_sinkhorn", "sliced_reward_features",
@@ -155,9 +142,10 @@ def screen_run(root: Path, groups: np.ndarray, draws: int, slow_draws: int,
                 add("sliced_rewarded_rows", i, j, d_self[p], d_share[p])
         if r < slow_draws:
             for p, (i, j) in enumerate(pairs):
-                for name, fn in (("exact", exact_pair),
-                                 ("debiased_sinkhorn", debiased_sinkhorn_pair)):
-                    add(name, i, j, *fn(own[p], second[p], shared[p], rng))
+                d_self, d_share = exact(own[p:p + 1], second[p:p + 1], shared[p:p + 1], rng)
+                add("exact", i, j, d_self[0], d_share[0])
+                add("debiased_sinkhorn", i, j,
+                    *debiased_sinkhorn_pair(own[p], second[p], shared[p], rng))
     group_m = group_matrix(groups)
     out = {"run": str(root), "n_tasks": n, "buffer_rows": int(size),
            "rewarded_rows": [int(len(rw)) for rw in rewarded], "candidates": {}}

@@ -46,8 +46,9 @@ from otshare.train.buffer import Transitions, add, sample, sample_field
 from otshare.train.novelty import count_bonus, new_counts
 from otshare.train.tasks import agent_position, episode_success
 
-__all__ = ["AlignMemory", "PairHistory", "fold_history", "new_pair_history", "pair_history", "ReplaySteps", "RoundContext", "act_and_store", "align_memory",
-           "alignment_due", "new_align_memory", "overlap_rule", "play_round", "replay_steps",
+__all__ = ["AlignMemory", "PairHistory", "ReplaySteps", "RoundContext", "act_and_store",
+           "align_memory", "alignment_due", "fold_history", "new_align_memory",
+           "new_pair_history", "overlap_rule", "pair_history", "play_round", "replay_steps",
            "stack", "update_round"]
 
 
