@@ -29,6 +29,14 @@ Baseline for the conv rows: the same update with flax's own ``nn.Conv`` and ``nn
 the encoder (the encoder before 2026-12-18; ``otshare.agents.networks.ConvEncoder`` now computes
 the same convolutions as im2col products), timed in the same process; ``vs_flax_conv`` is its
 time over the update's.
+
+Baseline for every row: :func:`leafwise_update_body`, the update as it was before 2026-12-21,
+with the parameters, the target's and the Adam moments kept as trees and every step run leaf
+by leaf (``dqn.DQNState`` now keeps each as one vector);
+``vs_leafwise`` is its time over the update's. And the trainer's own call, as
+``benchmarks/sac_update.py`` times it for SAC: ``otshare.train.round.replay_steps(dqn).self_step``,
+the update ``vmap``-ped over 3 tasks (MT3's), per agent-update (``vmapped3_s``, ratio
+``vmapped3_ratio``).
 """
 
 from __future__ import annotations
@@ -41,7 +49,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sac_update import ONE_THREAD_XLA, result_header, write_result  # noqa: E402
+from sac_update import ONE_THREAD_XLA, interleaved, result_header, write_result  # noqa: E402
 
 N_ACTIONS = 7
 TARGET = 1.5
@@ -113,17 +121,62 @@ def flax_conv_seconds(batch: int, quick: bool) -> float:
 
     from otshare.agents import networks
 
+    from otshare.agents import dqn
+
     ours = networks.ConvEncoder
     networks.ConvEncoder = networks.FlaxConvEncoder
     try:
         jax.clear_caches()
+        dqn._unravel.cache_clear()  # the parameter tree's names follow the encoder class
         return update_seconds("conv", batch, quick)
     finally:
         networks.ConvEncoder = ours
         jax.clear_caches()
+        dqn._unravel.cache_clear()
 
 
-def update_seconds(encoder: str, batch: int, quick: bool) -> float:
+def leafwise_update_body(state, batch, weight, key):
+    """``dqn.update_body`` before 2026-12-21 (the baseline): the same loss, clipped Adam step,
+    Polyak target and guard, on a state whose ``q_params``, ``q_target_params`` and optimiser
+    moments are parameter trees, leaf by leaf."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    from otshare.agents import dqn
+
+    config, spec = state.config, state.spec
+
+    def q(params, obs):
+        out = dqn._q_net(spec, config).apply(params, obs)
+        return out[..., :1] + out[..., 1:] - out[..., 1:].mean(axis=-1, keepdims=True)
+
+    target = jax.lax.stop_gradient(dqn.td_target(
+        q(state.q_params, batch.next_obs), q(state.q_target_params, batch.next_obs),
+        batch.reward, batch.terminated, config.gamma, config.double))
+
+    def loss_fn(params):
+        q_a = jnp.take_along_axis(q(params, batch.obs), batch.action[:, None], axis=-1)[:, 0]
+        return jnp.mean(weight * optax.huber_loss(q_a - target, delta=1.0))
+
+    loss, grads = jax.value_and_grad(loss_fn)(state.q_params)
+    updates, opt_state = dqn._optimiser(config).update(grads, state.opt_state, state.q_params)
+    params = optax.apply_updates(state.q_params, updates)
+    step = state.step + 1
+    move = (step % config.target_network_frequency) == 0
+    target_params = jax.tree.map(lambda new, old: jnp.where(move, new, old),
+                                 optax.incremental_update(params, state.q_target_params,
+                                                          config.tau),
+                                 state.q_target_params)
+    new_state = state.replace(q_params=params, q_target_params=target_params,
+                              opt_state=opt_state, step=step)
+    active = jnp.any(weight != 0)
+    new_state = jax.tree.map(lambda new, old: jnp.where(active, new, old), new_state, state)
+    return new_state, {"q_loss": loss}
+
+
+def _inputs(encoder: str, batch: int, n_tasks: int | None = None):
+    """A state (stacked over ``n_tasks`` if given), a batch and weights on the device."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -131,22 +184,81 @@ def update_seconds(encoder: str, batch: int, quick: bool) -> float:
     from otshare.agents import dqn
     from otshare.agents.config import DQNConfig
     from otshare.agents.networks import EnvSpec
+    from otshare.train import round as rnd
 
     spec = EnvSpec((7, 7, 3), N_ACTIONS, "image", (0.1, 0.2, 0.5))  # MiniGrid's scaling
-    state = dqn.init(jax.random.PRNGKey(0), spec, DQNConfig(encoder=encoder, batch_size=batch))
+    config = DQNConfig(encoder=encoder, batch_size=batch)
+    lead = () if n_tasks is None else (n_tasks,)
+    if n_tasks is None:
+        state = dqn.init(jax.random.PRNGKey(0), spec, config)
+    else:
+        state = rnd.stack([dqn.init(jax.random.PRNGKey(i), spec, config) for i in range(n_tasks)])
     rng = np.random.default_rng(0)
-    obs = jnp.asarray(rng.integers(0, 6, (batch, 7, 7, 3)), jnp.uint8)
-    batch_ = dqn.Batch(obs, jnp.asarray(rng.integers(0, N_ACTIONS, batch), jnp.int32),
-                       jnp.asarray(rng.random(batch), jnp.float32), obs,
-                       jnp.zeros(batch, jnp.float32), None)
-    weight, key = jnp.ones(batch), jax.random.PRNGKey(1)
-    holder = [state]
+    obs = jnp.asarray(rng.integers(0, 6, lead + (batch, 7, 7, 3)), jnp.uint8)
+    batch_ = dqn.Batch(obs, jnp.asarray(rng.integers(0, N_ACTIONS, lead + (batch,)), jnp.int32),
+                       jnp.asarray(rng.random(lead + (batch,)), jnp.float32), obs,
+                       jnp.zeros(lead + (batch,), jnp.float32), None)
+    return state, batch_, jnp.ones(lead + (batch,))
+
+
+def leafwise_fn(encoder: str, batch: int):
+    """One call of :func:`leafwise_update_body` (the baseline), as :func:`update_fn`."""
+    import jax
+    import jax.numpy as jnp
+
+    from otshare.agents import dqn
+
+    state, batch_, weight = _inputs(encoder, batch)
+    tree = dqn.params_tree(state)
+    state = state.replace(q_params=tree, q_target_params=jax.tree.map(jnp.copy, tree),
+                          opt_state=dqn._optimiser(state.config).init(tree))
+    step_fn, key, holder = jax.jit(leafwise_update_body), jax.random.PRNGKey(1), [state]
+
+    def step():
+        holder[0], _ = step_fn(holder[0], batch_, weight, key)
+        jax.block_until_ready(holder[0].q_params)
+
+    return step
+
+
+def vmapped_fn(encoder: str, batch: int, n_tasks: int):
+    """One call of the trainer's ``self_step`` over ``n_tasks`` stacked agents (``n_tasks``
+    agent-updates)."""
+    import jax
+
+    from otshare.agents import dqn
+    from otshare.train import round as rnd
+
+    states, batch_, _ = _inputs(encoder, batch, n_tasks)
+    self_step = rnd.replay_steps(dqn).self_step
+    holder = [states, jax.random.PRNGKey(1)]
+
+    def step():
+        holder[0], _, holder[1] = self_step(holder[0], batch_, holder[1])
+        jax.block_until_ready(holder[0].q_params)
+
+    return step
+
+
+def update_fn(encoder: str, batch: int):
+    """One call of the jitted ``dqn.update`` (inputs on the device, blocking on the result)."""
+    import jax
+
+    from otshare.agents import dqn
+
+    state, batch_, weight = _inputs(encoder, batch)
+    key, holder = jax.random.PRNGKey(1), [state]
 
     def step():
         holder[0], metrics = dqn.update(holder[0], batch_, weight, key)
         jax.block_until_ready(holder[0].q_params)
 
-    return best_time(step, 100 if quick else 500, 3 if quick else 7)
+    return step
+
+
+def update_seconds(encoder: str, batch: int, quick: bool) -> float:
+    """Best time of :func:`update_fn` (the ``nn.Conv`` baseline's measure)."""
+    return best_time(update_fn(encoder, batch), 100 if quick else 500, 3 if quick else 7)
 
 
 def main() -> None:
@@ -158,30 +270,46 @@ def main() -> None:
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1",
                    XLA_FLAGS=ONE_THREAD_XLA)
         sys.exit(subprocess.call([sys.executable, __file__, *sys.argv[1:]], env=env))
+    import numpy as np
+
     rows, targets = [], []
-    print(f"{'encoder':8s} {'batch':>5s} {'MFLOP':>7s} {'floor us':>9s} {'update us':>10s} ratio")
+    print(f"{'encoder':8s} {'batch':>5s} {'MFLOP':>7s} {'floor us':>9s} {'update us':>10s} ratio"
+          f" {'leafwise us':>11s} {'vs leafwise':>11s} {'vmapped3 us':>11s} {'ratio':>6s}")
     for encoder in ("flat", "conv"):
         for batch in BATCHES:
             floor = floor_seconds(encoder, batch, args.quick)
-            took = update_seconds(encoder, batch, args.quick)
+            samples = interleaved({"update": update_fn(encoder, batch),
+                                   "leafwise": leafwise_fn(encoder, batch),
+                                   "vmapped3": vmapped_fn(encoder, batch, 3)},
+                                  5 if args.quick else 15, 0.05 if args.quick else 0.2)
+            took, leafwise, vmapped = (float(np.median(samples[k])) for k in
+                                       ("update", "leafwise", "vmapped3"))
+            vmapped /= 3  # per agent-update
             row = {"encoder": encoder, "batch": batch, "mflop": update_flops(encoder, batch) / 1e6,
-                   "floor_s": floor, "update_s": took, "ratio": took / floor}
+                   "floor_s": floor, "update_s": took, "ratio": took / floor,
+                   "leafwise_update_s": leafwise, "vs_leafwise": leafwise / took,
+                   "vmapped3_s": vmapped, "vmapped3_ratio": vmapped / floor}
             if encoder == "conv":
                 row["flax_conv_update_s"] = flax_conv_seconds(batch, args.quick)
                 row["vs_flax_conv"] = row["flax_conv_update_s"] / took
             rows.append(row)
             print(f"{encoder:8s} {batch:5d} {row['mflop']:7.2f} {floor * 1e6:9.1f} "
-                  f"{took * 1e6:10.1f} {row['ratio']:.2f}"
+                  f"{took * 1e6:10.1f} {row['ratio']:5.2f} {leafwise * 1e6:11.1f} "
+                  f"{row['vs_leafwise']:11.2f} {vmapped * 1e6:11.1f} {row['vmapped3_ratio']:6.2f}"
                   + (f"   nn.Conv {row['flax_conv_update_s'] * 1e6:.1f} us, "
                      f"{row['vs_flax_conv']:.2f}x" if encoder == "conv" else ""))
             targets.append({"name": f"dqn update / FLOP floor ({encoder}, batch {batch})",
                             "value": row["ratio"], "target": TARGET,
                             "met": row["ratio"] <= TARGET})
+            targets.append({"name": f"trainer's vmapped dqn update, 3 tasks, per agent-update / "
+                                    f"FLOP floor ({encoder}, batch {batch})",
+                            "value": row["vmapped3_ratio"], "target": TARGET,
+                            "met": row["vmapped3_ratio"] <= TARGET})
     write_result(args.out, {**result_header("dqn_update", "python benchmarks/dqn_update.py",
                                             args.quick),
                             "threads": {"XLA_FLAGS": os.environ.get("XLA_FLAGS"),
                                         "OPENBLAS_NUM_THREADS": "1"},
-                            "rows": rows, "targets": targets})
+                            "load_average": os.getloadavg(), "rows": rows, "targets": targets})
 
 
 if __name__ == "__main__":

@@ -48,10 +48,11 @@ def test_loss_and_target_match_a_float64_recomputation(double, dueling, huber):
             return out
         return out[:, :1] + out[:, 1:] - out[:, 1:].mean(axis=1, keepdims=True)
 
-    nxt_online, nxt_target = q(state.q_params, batch.next_obs), q(state.q_target_params, batch.next_obs)
+    online, target = dqn.params_tree(state), dqn.params_tree(state, target=True)
+    nxt_online, nxt_target = q(online, batch.next_obs), q(target, batch.next_obs)
     pick = np.argmax(nxt_online if double else nxt_target, axis=1)
     y = batch.reward + batch.discount * (1 - batch.terminated) * nxt_target[np.arange(5), pick]
-    err = q(state.q_params, batch.obs)[np.arange(5), batch.action] - y
+    err = q(online, batch.obs)[np.arange(5), batch.action] - y
     per = np.where(np.abs(err) <= 1, 0.5 * err ** 2, np.abs(err) - 0.5) if huber else 0.5 * err ** 2
     _, metrics = dqn.update(state, batch, w, jax.random.key(0))
     assert float(metrics["q_loss"]) == pytest.approx(np.mean(w * per), rel=1e-5)
@@ -68,22 +69,30 @@ def _loss(state, params, batch, w):
     return jnp.mean(jnp.asarray(w, jnp.float32) * optax.huber_loss(q_a - nxt, delta=1.0))
 
 
-def test_the_update_takes_one_clipped_adam_step_on_that_loss():
-    # per-sample weights, one of them 0: the update's gradient is the weighted loss's
-    state, batch = _warm(), _batch(3)
-    w = np.array([1.0, 0.5, 0.0, 2.0, 1.0], np.float32)
-    grads = jax.grad(lambda p: _loss(state, p, batch, w))(state.q_params)
+def test_the_update_takes_clipped_adam_steps_on_that_loss():
+    # Four updates from init against optax's clipped Adam run leaf by leaf on the loss written
+    # again (the update itself runs it on the raveled parameters), with per-sample weights, one
+    # of them 0, so the moments, the step count and the Polyak target of every step are checked.
+    state = dqn.init(jax.random.key(0), SPEC, CFG)
     tx = optax.chain(optax.clip_by_global_norm(CFG.max_grad_norm),
                      optax.adam(CFG.learning_rate, eps=CFG.adam_eps))
-    updates, _ = tx.update(grads, state.opt_state, state.q_params)
-    want = optax.apply_updates(state.q_params, updates)
-    got, _ = dqn.update(state, batch, w, jax.random.key(0))
-    for a, b in zip(jax.tree.leaves(got.q_params), jax.tree.leaves(want)):
+    ref, ref_opt = state, tx.init(state.q_params)
+    w = np.array([1.0, 0.5, 0.0, 2.0, 1.0], np.float32)
+    got = state
+    for s in range(4):
+        batch = _batch(10 + s)
+        grads = jax.grad(lambda p: _loss(ref, p, batch, w))(ref.q_params)
+        updates, ref_opt = tx.update(grads, ref_opt, ref.q_params)
+        params = optax.apply_updates(ref.q_params, updates)
+        # Polyak target: (1 - tau) old + tau new, tau = 0.5
+        target = jax.tree.map(lambda t, p: 0.5 * t + 0.5 * p, ref.q_target_params, params)
+        ref = ref.replace(q_params=params, q_target_params=target)
+        got, _ = dqn.update(got, batch, w, jax.random.key(0))
+    assert int(got.step) == 4
+    for a, b in zip(jax.tree.leaves(got.q_params), jax.tree.leaves(ref.q_params)):
         np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
-    # Polyak target: (1 - tau) old + tau new
-    for t_new, t_old, p in zip(jax.tree.leaves(got.q_target_params),
-                               jax.tree.leaves(state.q_target_params), jax.tree.leaves(want)):
-        np.testing.assert_allclose(t_new, 0.5 * t_old + 0.5 * p, rtol=1e-5, atol=1e-6)
+    for a, b in zip(jax.tree.leaves(got.q_target_params), jax.tree.leaves(ref.q_target_params)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
 
 
 def test_an_all_zero_weight_is_a_no_op():

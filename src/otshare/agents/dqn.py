@@ -24,10 +24,14 @@ Exploration is epsilon-greedy, epsilon falling linearly from ``epsilon_start`` t
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Mapping
+
 import jax
 import jax.numpy as jnp
 import optax
 from flax import struct
+from jax.flatten_util import ravel_pytree
 
 from otshare.agents.batch import Batch, check_batch
 from otshare.agents.config import DQNConfig
@@ -40,7 +44,7 @@ from otshare.agents.networks import (
 )
 
 __all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "critic_grad", "epsilon",
-           "init", "q_values", "td_target", "update", "update_body"]
+           "init", "params_tree", "q_values", "td_target", "update", "update_body"]
 
 METRIC_NAMES: tuple[str, ...] = ("q_loss", "q_values", "target_q", "epsilon")
 """The metrics :func:`update` returns, in this order."""
@@ -50,8 +54,9 @@ METRIC_NAMES: tuple[str, ...] = ("q_loss", "q_values", "target_q", "epsilon")
 class DQNState:
     """Everything one DQN agent learns (a pytree; ``config`` and ``spec`` are static)."""
 
-    q_params: dict
-    q_target_params: dict
+    q_params: jax.Array
+    """The Q network's parameters raveled into one vector (:func:`params_tree` gives the tree)."""
+    q_target_params: jax.Array
     opt_state: optax.OptState
     step: jax.Array
     """Number of (non-empty) updates applied."""
@@ -69,8 +74,26 @@ def _optimiser(config: DQNConfig) -> optax.GradientTransformation:
                        optax.adam(config.learning_rate, eps=config.adam_eps))
 
 
-def _q(params: dict, obs: jax.Array, spec: EnvSpec, config: DQNConfig) -> jax.Array:
-    out = _q_net(spec, config).apply(params, obs)
+@functools.lru_cache(maxsize=None)
+def _unravel(spec: EnvSpec, config: DQNConfig):
+    """The map from the Q network's raveled parameter vector back to its tree (shapes only)."""
+    shapes = jax.eval_shape(lambda: init_network(_q_net(spec, config), jax.random.key(0)))
+    with jax.ensure_compile_time_eval():
+        return ravel_pytree(jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes))[1]
+
+
+def params_tree(state: DQNState, target: bool = False) -> dict:
+    """The online (``target``: the target) Q network's parameters as flax's tree."""
+    return _unravel(state.spec, state.config)(state.q_target_params if target else state.q_params)
+
+
+def _q(params: jax.Array, obs: jax.Array, spec: EnvSpec, config: DQNConfig) -> jax.Array:
+    """The Q values at ``obs`` of the network whose raveled parameters are ``params``."""
+    if isinstance(params, Mapping):
+        raise ValueError("this DQN state keeps its parameters as a tree, as otshare did before "
+                         "2026-12-21; it now keeps them raveled into one vector: train the run "
+                         "again with this version")
+    out = _q_net(spec, config).apply(_unravel(spec, config)(params), obs)
     if not config.dueling:
         return out
     value, adv = out[..., :1], out[..., 1:]
@@ -79,8 +102,8 @@ def _q(params: dict, obs: jax.Array, spec: EnvSpec, config: DQNConfig) -> jax.Ar
 
 def init(key: jax.Array, spec: EnvSpec, config: DQNConfig = DQNConfig()) -> DQNState:
     """The Q network (target = a copy) and its optimiser state."""
-    params = init_network(_q_net(spec, config), key)
-    return DQNState(params, jax.tree.map(jnp.copy, params), _optimiser(config).init(params),
+    params = ravel_pytree(init_network(_q_net(spec, config), key))[0]
+    return DQNState(params, jnp.copy(params), _optimiser(config).init(params),
                     jnp.zeros((), jnp.int32), config, spec)
 
 
@@ -156,7 +179,7 @@ def _td_loss(state: DQNState, batch: Batch, weight: jax.Array):
 
 def critic_grad(state: DQNState, batch: Batch) -> dict:
     """The gradient of the TD loss on ``batch`` (every weight 1) with respect to the online Q
-    parameters, at ``state`` (a pytree like ``state.q_params``; for rules that need
+    parameters, at ``state`` (a vector like ``state.q_params``; for rules that need
     ``alignment``, :mod:`otshare.train.round`)."""
     weight = check_batch(batch, jnp.ones(batch.action.shape[:1]), state.spec)
     loss_fn, _ = _td_loss(state, batch, weight)
@@ -168,19 +191,24 @@ def update_body(state: DQNState, batch: Batch, weight: jax.Array, key: jax.Array
     form; the trainer ``vmap``-s this body over tasks). Returns the new state and the metrics
     :data:`METRIC_NAMES`: ``q_loss`` (the weighted loss), ``q_values`` (mean Q(s, a)),
     ``target_q`` (mean target), ``epsilon`` (before the update). An all-zero ``weight`` returns
-    ``state`` unchanged."""
+    ``state`` unchanged.
+
+    The parameters, the target's and the optimiser's moments are each one vector (the network
+    unravels its parameters where it applies them), so the clipped Adam step, the Polyak target
+    and the all-zero guard are one kernel each, not one per layer: the same arithmetic element
+    by element. At these network sizes XLA's CPU update is bound by the number of kernels it
+    launches, not by its FLOPs (benchmarks/dqn_update.py; docs/performance.md)."""
     del key  # the update draws nothing
     config = state.config
     weight = check_batch(batch, weight, state.spec)
     loss_fn, target = _td_loss(state, batch, weight)
     (loss, q_a), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.q_params)
     updates, opt_state = _optimiser(config).update(grads, state.opt_state, state.q_params)
-    params = optax.apply_updates(state.q_params, updates)
+    params = state.q_params + updates
     step = state.step + 1
     move = (step % config.target_network_frequency) == 0
-    target_params = jax.tree.map(
-        lambda new, old: jnp.where(move, new, old),
-        optax.incremental_update(params, state.q_target_params, config.tau),
+    target_params = jnp.where(
+        move, optax.incremental_update(params, state.q_target_params, config.tau),
         state.q_target_params)
     new_state = state.replace(q_params=params, q_target_params=target_params,
                               opt_state=opt_state, step=step)
