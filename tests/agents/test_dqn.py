@@ -139,3 +139,19 @@ def test_double_dqn_picks_with_the_online_network_and_values_with_the_target():
     r, d = jnp.array([1.0, 0.0]), jnp.array([0.0, 0.0])
     np.testing.assert_allclose(dqn.td_target(online, target, r, d, 0.5, True), [1.25, 0.5])
     np.testing.assert_allclose(dqn.td_target(online, target, r, d, 0.5, False), [2.0, 2.0])
+
+
+def test_a_state_with_tree_parameters_is_refused_with_a_message():
+    # DQN states written before 2026-12-21 kept the parameters as flax's tree
+    state = dqn.init(jax.random.key(0), SPEC, CFG)
+    old = state.replace(q_params=dqn.params_tree(state))
+    with pytest.raises(ValueError, match="as a tree"):
+        dqn.q_values(old, np.zeros((2, 4), np.float32))
+    # the tree is the one the network was built with, and ravels back to the state's vector
+    from jax.flatten_util import ravel_pytree
+
+    from otshare.agents.networks import init_network
+    tree = dqn.params_tree(state)
+    built = init_network(dqn._q_net(SPEC, CFG), jax.random.key(0))
+    assert jax.tree.structure(tree) == jax.tree.structure(built)
+    np.testing.assert_array_equal(ravel_pytree(tree)[0], state.q_params)
