@@ -33,7 +33,10 @@ time over the update's.
 Baseline for every row: :func:`leafwise_update_body`, the update as it was before 2026-12-21,
 with the parameters, the target's and the Adam moments kept as trees and every step run leaf
 by leaf (``dqn.DQNState`` now keeps each as one vector);
-``vs_leafwise`` is its time over the update's. And the trainer's own call, as
+``vs_leafwise`` is its time over the update's; the script checks first that both give the same
+parameters after 20 updates (to 1e-5; ``leafwise_max_abs_diff_after_20``). Statistics: the
+floor is the best of its repeats (a floor); ours, the baseline and the trainer's call are
+medians of interleaved repeats. And the trainer's own call, as
 ``benchmarks/sac_update.py`` times it for SAC: ``otshare.train.round.replay_steps(dqn).self_step``,
 the update ``vmap``-ped over 3 tasks (MT3's), per agent-update (``vmapped3_s``, ratio
 ``vmapped3_ratio``).
@@ -240,6 +243,27 @@ def vmapped_fn(encoder: str, batch: int, n_tasks: int):
     return step
 
 
+def baseline_difference(encoder: str, batch: int, updates: int = 20) -> float:
+    """Largest absolute difference of the online parameters after ``updates`` updates of
+    ``dqn.update`` and of :func:`leafwise_update_body` from the same state and batch (float32
+    rounding only, else the baseline is not the same update)."""
+    import jax
+    import jax.numpy as jnp
+    from jax.flatten_util import ravel_pytree
+
+    from otshare.agents import dqn
+
+    state, batch_, weight = _inputs(encoder, batch)
+    tree = dqn.params_tree(state)
+    old = state.replace(q_params=tree, q_target_params=jax.tree.map(jnp.copy, tree),
+                        opt_state=dqn._optimiser(state.config).init(tree))
+    leafwise, key = jax.jit(leafwise_update_body), jax.random.PRNGKey(1)
+    for _ in range(updates):
+        state, _ = dqn.update(state, batch_, weight, key)
+        old, _ = leafwise(old, batch_, weight, key)
+    return float(jnp.max(jnp.abs(state.q_params - ravel_pytree(old.q_params)[0])))
+
+
 def update_fn(encoder: str, batch: int):
     """One call of the jitted ``dqn.update`` (inputs on the device, blocking on the result)."""
     import jax
@@ -278,6 +302,10 @@ def main() -> None:
     for encoder in ("flat", "conv"):
         for batch in BATCHES:
             floor = floor_seconds(encoder, batch, args.quick)
+            diff = baseline_difference(encoder, batch)
+            if diff > 1e-5:
+                sys.exit(f"the leaf-by-leaf baseline differs from dqn.update by {diff:.2e} "
+                         "after 20 updates: it no longer times the same update")
             samples = interleaved({"update": update_fn(encoder, batch),
                                    "leafwise": leafwise_fn(encoder, batch),
                                    "vmapped3": vmapped_fn(encoder, batch, 3)},
@@ -288,6 +316,7 @@ def main() -> None:
             row = {"encoder": encoder, "batch": batch, "mflop": update_flops(encoder, batch) / 1e6,
                    "floor_s": floor, "update_s": took, "ratio": took / floor,
                    "leafwise_update_s": leafwise, "vs_leafwise": leafwise / took,
+                   "leafwise_max_abs_diff_after_20": diff,
                    "vmapped3_s": vmapped, "vmapped3_ratio": vmapped / floor}
             if encoder == "conv":
                 row["flax_conv_update_s"] = flax_conv_seconds(batch, args.quick)

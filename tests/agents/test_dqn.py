@@ -9,6 +9,8 @@ import numpy as np
 import optax
 import pytest
 
+from jax.flatten_util import ravel_pytree
+
 from otshare.agents import dqn
 from otshare.agents.batch import Batch
 from otshare.agents.networks import EnvSpec
@@ -69,30 +71,68 @@ def _loss(state, params, batch, w):
     return jnp.mean(jnp.asarray(w, jnp.float32) * optax.huber_loss(q_a - nxt, delta=1.0))
 
 
-def test_the_update_takes_clipped_adam_steps_on_that_loss():
-    # Four updates from init against optax's clipped Adam run leaf by leaf on the loss written
-    # again (the update itself runs it on the raveled parameters), with per-sample weights, one
-    # of them 0, so the moments, the step count and the Polyak target of every step are checked.
-    state = dqn.init(jax.random.key(0), SPEC, CFG)
-    tx = optax.chain(optax.clip_by_global_norm(CFG.max_grad_norm),
-                     optax.adam(CFG.learning_rate, eps=CFG.adam_eps))
-    ref, ref_opt = state, tx.init(state.q_params)
-    w = np.array([1.0, 0.5, 0.0, 2.0, 1.0], np.float32)
-    got = state
-    for s in range(4):
+def _leafwise_reference(config, steps, w):
+    """``steps`` updates by optax's clipped Adam run leaf by leaf on flax's parameter tree, on
+    the loss written again, with the target moved every ``target_network_frequency`` steps:
+    the online and target trees after each step."""
+    state = dqn.init(jax.random.key(0), SPEC, config)
+    tx = optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
+                     optax.adam(config.learning_rate, eps=config.adam_eps))
+    online, target = dqn.params_tree(state), dqn.params_tree(state, target=True)
+    opt, out = tx.init(online), []
+    for s in range(steps):
         batch = _batch(10 + s)
-        grads = jax.grad(lambda p: _loss(ref, p, batch, w))(ref.q_params)
-        updates, ref_opt = tx.update(grads, ref_opt, ref.q_params)
-        params = optax.apply_updates(ref.q_params, updates)
-        # Polyak target: (1 - tau) old + tau new, tau = 0.5
-        target = jax.tree.map(lambda t, p: 0.5 * t + 0.5 * p, ref.q_target_params, params)
-        ref = ref.replace(q_params=params, q_target_params=target)
-        got, _ = dqn.update(got, batch, w, jax.random.key(0))
-    assert int(got.step) == 4
-    for a, b in zip(jax.tree.leaves(got.q_params), jax.tree.leaves(ref.q_params)):
-        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
-    for a, b in zip(jax.tree.leaves(got.q_target_params), jax.tree.leaves(ref.q_target_params)):
-        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+        as_state = state.replace(q_params=ravel_pytree(online)[0],
+                                 q_target_params=ravel_pytree(target)[0])
+        grads = jax.grad(lambda p: _loss(as_state, ravel_pytree(p)[0], batch, w))(online)
+        updates, opt = tx.update(grads, opt, online)
+        online = optax.apply_updates(online, updates)
+        if (s + 1) % config.target_network_frequency == 0:  # Polyak: (1 - tau) old + tau new
+            target = jax.tree.map(lambda t, p: (1 - config.tau) * t + config.tau * p, target,
+                                  online)
+        out.append((online, target))
+    return out
+
+
+@pytest.mark.parametrize("frequency, max_norm", [(1, 10.0), (2, 1e-2)])
+def test_the_update_takes_clipped_adam_steps_on_that_loss(frequency, max_norm):
+    # Four updates from init against the leaf-by-leaf reference, with per-sample weights, one of
+    # them 0: the moments, the step count, the Polyak target and its frequency are checked at
+    # every step; with max_norm 1e-2 every gradient is clipped (its norm is about 0.7).
+    config = dataclasses.replace(CFG, target_network_frequency=frequency, max_grad_norm=max_norm)
+    w = np.array([1.0, 0.5, 0.0, 2.0, 1.0], np.float32)
+    got = dqn.init(jax.random.key(0), SPEC, config)
+    for s, (online, target) in enumerate(_leafwise_reference(config, 4, w)):
+        got, _ = dqn.update(got, _batch(10 + s), w, jax.random.key(0))
+        assert int(got.step) == s + 1
+        np.testing.assert_allclose(got.q_params, ravel_pytree(online)[0], rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(got.q_target_params, ravel_pytree(target)[0],
+                                   rtol=1e-5, atol=1e-6)
+
+
+def test_restore_ravels_a_checkpoint_written_with_trees():
+    # the layout before 2026-12-21: stacked states whose parameters, target and Adam moments
+    # are flax trees; restore gives the raveled states exactly, and training goes on from them
+    from otshare.train.round import stack
+
+    states = [_warm() for _ in range(2)]
+    new = stack(states)
+
+    def as_trees(state):
+        tree = lambda v: dqn.params_tree(state.replace(q_params=v))  # noqa: E731
+        return state.replace(
+            q_params=tree(state.q_params), q_target_params=tree(state.q_target_params),
+            opt_state=jax.tree.map(lambda x: tree(x) if x.shape == state.q_params.shape else x,
+                                   state.opt_state))
+
+    old = stack([as_trees(s) for s in states])
+    assert isinstance(old.q_params, dict)
+    restored = dqn.restore(old)
+    for a, b in zip(jax.tree.leaves(restored), jax.tree.leaves(new), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert dqn.restore(new) is not None  # already raveled: unchanged
+    for a, b in zip(jax.tree.leaves(dqn.restore(new)), jax.tree.leaves(new), strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_an_all_zero_weight_is_a_no_op():
@@ -117,20 +157,52 @@ def test_exploration_falls_linearly_and_greedy_is_the_argmax():
 
 
 @pytest.mark.slow
-def test_the_trainer_runs_dqn_through_the_registry_and_it_shares(tmp_path):
+def _two_room_run(total_steps):
+    """A short `full`-sharing DQN run on the two rooms, evaluated every 100 steps."""
     from otshare.config import TrainConfig
+
+    return TrainConfig(tasks=("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"), algo="dqn",
+                       sharing="full", total_steps=total_steps, eval_every=100, eval_episodes=1,
+                       dqn=dqn.DQNConfig(buffer_size=300, batch_size=16, learning_starts=40,
+                                         exploration_updates=100))
+
+
+def test_the_trainer_runs_dqn_through_the_registry_and_it_shares(tmp_path):
     from otshare.train import train
     from otshare.train.run_dir import read_rows
 
-    config = TrainConfig(tasks=("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"), algo="dqn",
-                         sharing="full", total_steps=400, eval_every=100, eval_episodes=1,
-                         dqn=dqn.DQNConfig(buffer_size=300, batch_size=16, learning_starts=40,
-                                           exploration_updates=100))
+    config = _two_room_run(400)
     train(config, tmp_path / "run", progress=False)
     rows = read_rows(tmp_path / "run" / "metrics.csv")
     assert len(rows) == 4 and set(dqn.METRIC_NAMES) <= set(rows[0])
     assert all(float(r["share_weight"]) == 1.0 for r in rows)
     assert float(rows[-1]["epsilon"]) < 1.0
+
+
+def test_a_checkpoint_with_tree_parameters_is_resumed_and_played_raveled(tmp_path):
+    # a run's checkpoint rewritten in the layout before 2026-12-21 (trees per task, stacked):
+    # the trainer's load_state and the policy loader both hand on the raveled states
+    from otshare.train import train
+    from otshare.train.policy import load_learner_state
+    from otshare.train.run_dir import RunPaths, load_checkpoint, save_checkpoint
+    from otshare.train.state import load_state
+
+    config = _two_room_run(200)
+    train(config, tmp_path / "run", progress=False)
+    paths = RunPaths(tmp_path / "run")
+    payload = load_checkpoint(paths)
+    new = jax.tree.map(jnp.asarray, payload["learners"])
+    unravel = dqn._unravel(new.spec, new.config)
+    size = new.q_params.shape[-1]
+    trees = jax.tree.map(lambda x: jax.vmap(unravel)(x) if x.shape[-1:] == (size,) else x,
+                         new, is_leaf=lambda x: isinstance(x, jax.Array))
+    assert isinstance(trees.q_params, dict) and isinstance(trees.opt_state[1][0].mu, dict)
+    save_checkpoint(paths, dict(payload, learners=jax.device_get(trees)))
+    resumed = load_state(paths, config).learners
+    for a, b in zip(jax.tree.leaves(resumed), jax.tree.leaves(new), strict=True):
+        np.testing.assert_array_equal(a, b)
+    _, one = load_learner_state(tmp_path / "run", 1)
+    np.testing.assert_array_equal(one.q_params, new.q_params[1])
 
 
 def test_double_dqn_picks_with_the_online_network_and_values_with_the_target():

@@ -44,7 +44,7 @@ from otshare.agents.networks import (
 )
 
 __all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "critic_grad", "epsilon",
-           "init", "params_tree", "q_values", "td_target", "update", "update_body"]
+           "init", "params_tree", "q_values", "restore", "td_target", "update", "update_body"]
 
 METRIC_NAMES: tuple[str, ...] = ("q_loss", "q_values", "target_q", "epsilon")
 """The metrics :func:`update` returns, in this order."""
@@ -57,7 +57,9 @@ class DQNState:
     q_params: jax.Array
     """The Q network's parameters raveled into one vector (:func:`params_tree` gives the tree)."""
     q_target_params: jax.Array
+    """The target network's, raveled the same way."""
     opt_state: optax.OptState
+    """The optimiser's state on the raveled parameters (its moments are vectors too)."""
     step: jax.Array
     """Number of (non-empty) updates applied."""
     config: DQNConfig = struct.field(pytree_node=False)
@@ -87,12 +89,29 @@ def params_tree(state: DQNState, target: bool = False) -> dict:
     return _unravel(state.spec, state.config)(state.q_target_params if target else state.q_params)
 
 
+def restore(states: DQNState) -> DQNState:
+    """Stacked states (leading axis: tasks) in the raveled layout. Checkpoints written before
+    2026-12-21 kept the parameters, the target's and the Adam moments as flax trees; each such
+    tree is raveled per task, in ``ravel_pytree``'s leaf order, which :func:`params_tree`
+    undoes (exact: the values are only moved). States already raveled are returned as they are.
+    """
+    def is_tree(x):
+        return isinstance(x, Mapping)
+
+    def vravel(x):
+        return jax.vmap(lambda t: ravel_pytree(t)[0])(x) if is_tree(x) else x
+
+    return states.replace(q_params=vravel(states.q_params),
+                          q_target_params=vravel(states.q_target_params),
+                          opt_state=jax.tree.map(vravel, states.opt_state, is_leaf=is_tree))
+
+
 def _q(params: jax.Array, obs: jax.Array, spec: EnvSpec, config: DQNConfig) -> jax.Array:
     """The Q values at ``obs`` of the network whose raveled parameters are ``params``."""
     if isinstance(params, Mapping):
         raise ValueError("this DQN state keeps its parameters as a tree, as otshare did before "
-                         "2026-12-21; it now keeps them raveled into one vector: train the run "
-                         "again with this version")
+                         "2026-12-21; load it through dqn.restore (the trainer and "
+                         "otshare.train.policy do), which ravels them")
     out = _q_net(spec, config).apply(_unravel(spec, config)(params), obs)
     if not config.dueling:
         return out
@@ -177,7 +196,7 @@ def _td_loss(state: DQNState, batch: Batch, weight: jax.Array):
     return loss_fn, target
 
 
-def critic_grad(state: DQNState, batch: Batch) -> dict:
+def critic_grad(state: DQNState, batch: Batch) -> jax.Array:
     """The gradient of the TD loss on ``batch`` (every weight 1) with respect to the online Q
     parameters, at ``state`` (a vector like ``state.q_params``; for rules that need
     ``alignment``, :mod:`otshare.train.round`)."""

@@ -11,7 +11,9 @@ A learner is a module of pure functions on typed state (``otshare.agents.sac``,
     weight, key) -> (state, metrics)`` (unjitted, so the trainer can ``vmap`` and fuse it),
     ``q_values(state, obs) -> (Q1, Q2)`` (for rules that need them, e.g. cds),
     ``critic_grad(state, batch)`` (the critic loss's gradient, for rules that need
-    ``alignment``, e.g. align), ``Batch`` and ``METRIC_NAMES``; its hyper-parameters carry the replay settings (``buffer_size``,
+    ``alignment``, e.g. align), ``Batch`` and ``METRIC_NAMES``, and optionally ``restore(states)``
+    (a checkpoint's stacked states, written by an earlier otshare, in the module's current layout;
+    :func:`restore_states`); its hyper-parameters carry the replay settings (``buffer_size``,
     ``batch_size``, ``learning_starts``, ``update_frequency``, ``gradient_steps``, ``num_envs``,
     ``n_step``, ``gamma``).
 ``rollout`` (on-policy; each task alone, no sharing)
@@ -33,7 +35,7 @@ from collections.abc import Callable
 from types import ModuleType
 from typing import Any, Literal
 
-__all__ = ["LEARNERS", "Learner", "get_learner", "learner_of"]
+__all__ = ["LEARNERS", "Learner", "get_learner", "learner_of", "restore_states"]
 
 Kind = Literal["replay", "rollout"]
 
@@ -117,3 +119,10 @@ def get_learner(name: str) -> Learner:
 def learner_of(config) -> Learner:
     """The learner of a ``TrainConfig``."""
     return get_learner(config.algo)
+
+
+def restore_states(module: ModuleType, states: Any) -> Any:
+    """A checkpoint's learner states in ``module``'s current layout: ``module.restore(states)``
+    where the module has one (a layout changed after checkpoints were written), else ``states``."""
+    restore = getattr(module, "restore", None)
+    return states if restore is None else restore(states)

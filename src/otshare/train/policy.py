@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from otshare.agents.registry import learner_of
+from otshare.agents.registry import learner_of, restore_states
 from otshare.train.run_dir import RunPaths, read_run_config
 
 __all__ = ["load_learner_state", "load_policy"]
@@ -41,7 +41,8 @@ def load_learner_state(run_dir: Path, task_index: int):
         raise FileNotFoundError(f"{paths.checkpoint} is missing: no evaluation was reached")
     with paths.checkpoint.open("rb") as fh:
         learners = pickle.load(fh)["learners"]
-    return config, jax.tree.map(lambda x: jnp.asarray(x[task_index]), learners)
+    learners = restore_states(learner_of(config).load(), jax.tree.map(jnp.asarray, learners))
+    return config, jax.tree.map(lambda x: x[task_index], learners)
 
 
 def load_policy(

@@ -40,8 +40,7 @@ __all__ = ["CHECKPOINT_VERSION", "METRICS_COLUMNS", "ROLLOUT_COLUMNS", "SHARE_CO
            "read_done", "read_rows", "read_run_config", "RunStatus", "run_status", "save_checkpoint", "save_pickle",
            "write_rows"]
 
-CHECKPOINT_VERSION = 4  # 2: buffers hold each step's relabel info; 3: the window's PairSums;
-# 4: DQN's optimiser state on its parameters raveled into one vector
+CHECKPOINT_VERSION = 3  # 2: buffers hold each step's relabel info; 3: the window's PairSums
 
 METRICS_COLUMNS: tuple[str, ...] = (
     "task", "task_index", "agent_step", "total_step", "eval_return", "eval_success",

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from otshare.agents.networks import spec_from_spaces
-from otshare.agents.registry import learner_of
+from otshare.agents.registry import learner_of, restore_states
 from otshare.seeds import env_seed, restart_seed
 from otshare.sharing.labels import Relabel
 from otshare.train import run_dir
@@ -126,7 +126,8 @@ def load_state(paths: run_dir.RunPaths, config) -> RunState:
     """The state of the run's checkpoint, with a fresh logging window. Environments that could
     not be pickled are made anew and reset with :func:`otshare.seeds.restart_seed`."""
     payload = run_dir.load_checkpoint(paths)
-    payload["learners"] = jax.tree.map(jnp.asarray, payload["learners"])
+    payload["learners"] = restore_states(learner_of(config).load(),
+                                         jax.tree.map(jnp.asarray, payload["learners"]))
     payload["key"] = jnp.asarray(payload["key"])
     state = RunState(**payload)
     if state.envs is None:  # not picklable when saved: fresh envs, reset with a derived seed
