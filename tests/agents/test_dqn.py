@@ -112,7 +112,8 @@ def test_the_update_takes_clipped_adam_steps_on_that_loss(frequency, max_norm):
 
 def test_restore_ravels_a_checkpoint_written_with_trees():
     # the layout before 2026-12-21: stacked states whose parameters, target and Adam moments
-    # are flax trees; restore gives the raveled states exactly, and training goes on from them
+    # are flax trees; restore gives the raveled states exactly, and leaves raveled ones as
+    # they are
     from otshare.train.round import stack
 
     states = [_warm() for _ in range(2)]
@@ -130,7 +131,6 @@ def test_restore_ravels_a_checkpoint_written_with_trees():
     restored = dqn.restore(old)
     for a, b in zip(jax.tree.leaves(restored), jax.tree.leaves(new), strict=True):
         np.testing.assert_array_equal(a, b)
-    assert dqn.restore(new) is not None  # already raveled: unchanged
     for a, b in zip(jax.tree.leaves(dqn.restore(new)), jax.tree.leaves(new), strict=True):
         np.testing.assert_array_equal(a, b)
 
@@ -220,9 +220,9 @@ def test_a_state_with_tree_parameters_is_refused_with_a_message():
     with pytest.raises(ValueError, match="as a tree"):
         dqn.q_values(old, np.zeros((2, 4), np.float32))
     # the tree is the one the network was built with, and ravels back to the state's vector
-    from jax.flatten_util import ravel_pytree
-
     from otshare.agents.networks import init_network
+
+
     tree = dqn.params_tree(state)
     built = init_network(dqn._q_net(SPEC, CFG), jax.random.key(0))
     assert jax.tree.structure(tree) == jax.tree.structure(built)
