@@ -264,6 +264,27 @@ def baseline_difference(encoder: str, batch: int, updates: int = 20) -> float:
     return float(jnp.max(jnp.abs(state.q_params - ravel_pytree(old.q_params)[0])))
 
 
+def kernel_counts(encoder: str, batch: int) -> dict:
+    """Fusions and arguments of the compiled update's entry computation (XLA's HLO text), for
+    ``dqn.update_body`` and :func:`leafwise_update_body`: what a call launches and passes."""
+    import jax
+    import jax.numpy as jnp
+
+    from otshare.agents import dqn
+
+    state, batch_, weight = _inputs(encoder, batch)
+    tree = dqn.params_tree(state)
+    old = state.replace(q_params=tree, q_target_params=jax.tree.map(jnp.copy, tree),
+                        opt_state=dqn._optimiser(state.config).init(tree))
+    out = {}
+    for name, fn, st in (("update", dqn.update_body, state), ("leafwise", leafwise_update_body, old)):
+        text = jax.jit(fn).lower(st, batch_, weight, jax.random.PRNGKey(1)).compile().as_text()
+        entry = text[text.index("ENTRY"):].split("\n}")[0].splitlines()[1:]
+        out[name] = {"fusions": sum(" fusion(" in line for line in entry),
+                     "parameters": sum(" parameter(" in line for line in entry)}
+    return out
+
+
 def update_fn(encoder: str, batch: int):
     """One call of the jitted ``dqn.update`` (inputs on the device, blocking on the result)."""
     import jax
@@ -317,6 +338,7 @@ def main() -> None:
                    "floor_s": floor, "update_s": took, "ratio": took / floor,
                    "leafwise_update_s": leafwise, "vs_leafwise": leafwise / took,
                    "leafwise_max_abs_diff_after_20": diff,
+                   "kernels": kernel_counts(encoder, batch),
                    "vmapped3_s": vmapped, "vmapped3_ratio": vmapped / floor}
             if encoder == "conv":
                 row["flax_conv_update_s"] = flax_conv_seconds(batch, args.quick)
@@ -325,6 +347,8 @@ def main() -> None:
             print(f"{encoder:8s} {batch:5d} {row['mflop']:7.2f} {floor * 1e6:9.1f} "
                   f"{took * 1e6:10.1f} {row['ratio']:5.2f} {leafwise * 1e6:11.1f} "
                   f"{row['vs_leafwise']:11.2f} {vmapped * 1e6:11.1f} {row['vmapped3_ratio']:6.2f}"
+                  + f"   fusions {row['kernels']['update']['fusions']} "
+                  f"(leaf by leaf {row['kernels']['leafwise']['fusions']})"
                   + (f"   nn.Conv {row['flax_conv_update_s'] * 1e6:.1f} us, "
                      f"{row['vs_flax_conv']:.2f}x" if encoder == "conv" else ""))
             targets.append({"name": f"dqn update / FLOP floor ({encoder}, batch {batch})",
