@@ -37,8 +37,10 @@ def _warm(config=CFG):
 @pytest.mark.parametrize("double", [True, False])
 @pytest.mark.parametrize("dueling", [True, False])
 @pytest.mark.parametrize("huber", [True, False])
-def test_loss_and_target_match_a_float64_recomputation(double, dueling, huber):
-    config = dataclasses.replace(CFG, double=double, dueling=dueling, huber=huber)
+@pytest.mark.parametrize("alpha", [0.0, 0.9])
+def test_loss_and_target_match_a_float64_recomputation(double, dueling, huber, alpha):
+    config = dataclasses.replace(CFG, double=double, dueling=dueling, huber=huber,
+                                 advantage_learning=alpha)
     state = _warm(config)
     batch, w = _batch(1), np.array([1.0, 0.5, 0.0, 2.0, 1.0], np.float32)
 
@@ -54,6 +56,8 @@ def test_loss_and_target_match_a_float64_recomputation(double, dueling, huber):
     nxt_online, nxt_target = q(online, batch.next_obs), q(target, batch.next_obs)
     pick = np.argmax(nxt_online if double else nxt_target, axis=1)
     y = batch.reward + batch.discount * (1 - batch.terminated) * nxt_target[np.arange(5), pick]
+    at_s = q(target, batch.obs)  # advantage learning: minus alpha times the target's gap at s
+    y = y - alpha * (at_s.max(axis=1) - at_s[np.arange(5), batch.action])
     err = q(online, batch.obs)[np.arange(5), batch.action] - y
     per = np.where(np.abs(err) <= 1, 0.5 * err ** 2, np.abs(err) - 0.5) if huber else 0.5 * err ** 2
     _, metrics = dqn.update(state, batch, w, jax.random.key(0))

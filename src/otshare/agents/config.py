@@ -238,6 +238,8 @@ class DQNConfig:
     """Dueling head: Q = V + A - mean(A)."""
     huber: bool = True
     """Huber loss (delta 1) on the TD error; False: squared error."""
+    advantage_learning: float = 0.0
+    """alpha of the advantage-learning operator (Bellemare et al. 2016): the target minus alpha (max_b Qbar(s, b) - Qbar(s, a)), which widens the action gaps by 1 / (1 - alpha); 0: the plain target. In [0, 1)."""
     epsilon_start: float = 1.0
     """Exploration rate at the first update (after the random warm-up)."""
     epsilon_end: float = 0.05
@@ -257,4 +259,7 @@ class DQNConfig:
                          "target_network_frequency", "exploration_updates"))
         _replay(self)
         _unit(self, ("gamma", "epsilon_start", "epsilon_end"))
+        if not 0.0 <= self.advantage_learning < 1.0:
+            raise ValueError("DQNConfig.advantage_learning must be in [0, 1) (0: the plain "
+                             f"target; 0.9 is the paper's), got {self.advantage_learning}")
         _network(self)

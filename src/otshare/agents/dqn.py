@@ -6,13 +6,18 @@ Hessel et al. 2018 "Rainbow" for the n-step targets) in pure JAX, as a replay le
     Q(s, \\cdot) &= V(s) + A(s, \\cdot) - \\tfrac{1}{|A|}\\sum_a A(s, a)
         \\qquad \\text{(dueling head; plain } Q \\text{ without it)} \\\\
     a^* &= \\arg\\max_a Q_\\theta(s', a) \\quad \\text{(double; } \\bar Q \\text{ picks without it)} \\\\
-    y &= r + \\gamma_m (1 - d)\\, \\bar Q(s', a^*) \\\\
+    y &= r + \\gamma_m (1 - d)\\, \\bar Q(s', a^*)
+        - \\alpha \\big(\\max_b \\bar Q(s, b) - \\bar Q(s, a)\\big) \\\\
     L &= \\frac1B \\sum_i w_i\\, \\ell\\big(Q_\\theta(s_i, a_i) - y_i\\big)
 
 with ``r`` the discounted sum of the ``m`` rewards a buffer row holds (``m <= n_step``, cut at the
 episode's end), ``gamma_m = gamma ** m`` its discount (the batch's ``discount``; ``gamma`` for
 one-step rows), ``d`` the *terminated* flag (a time-limit truncation bootstraps), ``\\bar Q`` the
-Polyak-averaged target network and ``l`` the Huber loss (delta 1) or the squared error. ``w`` is
+Polyak-averaged target network, ``alpha`` the advantage-learning coefficient (Bellemare et al.
+2016, ``advantage_learning``; 0 by default: the plain target; the term widens every action gap
+by ``1 / (1 - alpha)`` at its fixed point, so that a greedy policy whose values differ by a
+step's discount does not turn on the spot, docs/agents.md) and ``l`` the Huber loss (delta 1)
+or the squared error. ``w`` is
 the per-sample weight (1 for the agent's own batch, the sharing rule's for a shared one);
 as in :mod:`otshare.agents.sac` the loss is divided by ``B``, not by ``sum(w)``, and an update
 whose weights are all zero leaves the state unchanged.
@@ -43,8 +48,9 @@ from otshare.agents.networks import (
     split_batch,
 )
 
-__all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "critic_grad", "epsilon",
-           "init", "params_tree", "q_values", "restore", "td_target", "update", "update_body"]
+__all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "advantage_learning",
+           "critic_grad", "epsilon", "init", "params_tree", "q_values", "restore", "td_target",
+           "update", "update_body"]
 
 METRIC_NAMES: tuple[str, ...] = ("q_loss", "q_values", "target_q", "epsilon")
 """The metrics :func:`update` returns, in this order."""
@@ -174,6 +180,20 @@ def td_target(next_q_online: jax.Array, next_q_target: jax.Array, reward: jax.Ar
     return reward + discount * (1.0 - terminated) * value
 
 
+def advantage_learning(target: jax.Array, q_target_at_s: jax.Array, action: jax.Array,
+                       alpha: float) -> jax.Array:
+    """``target - alpha (max_b Qbar(s, b) - Qbar(s, a))``, the advantage-learning target
+    (Bellemare et al. 2016). Shapes (B,), (B, A), (B,) -> (B,).
+
+    >>> import jax.numpy as jnp
+    >>> q = jnp.array([[1.0, 3.0], [2.0, 0.0]])
+    >>> [float(x) for x in advantage_learning(jnp.array([1.0, 1.0]), q, jnp.array([0, 0]), 0.5)]
+    [0.0, 1.0]
+    """
+    q_a = jnp.take_along_axis(q_target_at_s, action[:, None], axis=-1)[:, 0]
+    return target - alpha * (jnp.max(q_target_at_s, axis=-1) - q_a)
+
+
 def _td_loss(state: DQNState, batch: Batch, weight: jax.Array):
     """``(loss_fn, target)``: ``loss_fn(q_params) -> (L, Q(s, a))``, the weighted TD loss of the
     module docstring on ``batch`` against its (constant) targets ``target`` (B,)."""
@@ -182,9 +202,16 @@ def _td_loss(state: DQNState, batch: Batch, weight: jax.Array):
     terminated = batch.terminated.astype(jnp.float32)
     discount = config.gamma if batch.discount is None else batch.discount.astype(jnp.float32)
     next_online = _q(state.q_params, batch.next_obs, spec, config)
-    next_target = _q(state.q_target_params, batch.next_obs, spec, config)
-    target = jax.lax.stop_gradient(
-        td_target(next_online, next_target, reward, terminated, discount, config.double))
+    if config.advantage_learning:  # the target network at s and s' in one pass
+        both = _q(state.q_target_params, jnp.concatenate([batch.obs, batch.next_obs]), spec,
+                  config)
+        target_at_s, next_target = jnp.split(both, 2)
+    else:
+        next_target = _q(state.q_target_params, batch.next_obs, spec, config)
+    target = td_target(next_online, next_target, reward, terminated, discount, config.double)
+    if config.advantage_learning:
+        target = advantage_learning(target, target_at_s, batch.action, config.advantage_learning)
+    target = jax.lax.stop_gradient(target)
 
     def loss_fn(params):
         q = _q(params, batch.obs, spec, config)
