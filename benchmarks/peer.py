@@ -300,7 +300,7 @@ def main() -> None:
                                          args.episodes, greedy)
                 walls.append(wall)
                 curves.append(curve)
-                print(f"{task} {learner} seed {seed}: final {curve[-1]:.3f} "
+                print(f"{task} {learner} seed {seed}: last evaluation {curve[-1]:.3f} "
                       f"({walls[-1]:.0f} s)", flush=True)
             results.setdefault(task, {})[learner] = {**summary(curves), "wall_s": walls}
     targets = []

@@ -86,7 +86,7 @@ class Train:
     preset: Optional[str] = None
     """Named preset giving the defaults: corner-ppo, left-right, multicolor-2, multicolor-4, multicolor-6, tiny."""
     learner: Optional[str] = None
-    """Named learner setting giving the learner and its defaults: thesis (SAC, Table 4.5), sac-stable (SAC for otshare's rooms: no entropy bonus in the target, 3-step returns), minigrid-dqn (DQN for stock MiniGrid tasks), minigrid-nstep (SAC for them, before) or dqn (docs/agents.md)."""
+    """Named learner setting giving the learner and its defaults: thesis (SAC, Table 4.5), sac-stable (SAC for otshare's rooms: no entropy bonus in the target, 3-step returns), minigrid-dqn (DQN for stock MiniGrid tasks), minigrid-al (it with advantage learning), minigrid-nstep (SAC for them, before) or dqn (docs/agents.md)."""
     config_file: Optional[Path] = None
     """A config.json (e.g. an earlier run's) giving the defaults; flags override it."""
     resume: Optional[Path] = None
@@ -297,7 +297,7 @@ class Compare:
     seeds: int = 3
     """Seeds per rule (0 .. N-1)."""
     learner: Optional[str] = None
-    """Named learner setting (the learner and its defaults): thesis, sac-stable, minigrid-dqn, minigrid-nstep or dqn (a suite brings its own)."""
+    """Named learner setting (the learner and its defaults): thesis, sac-stable, minigrid-dqn, minigrid-al, minigrid-nstep or dqn (a suite brings its own)."""
     out: Optional[Path] = None
     """Comparison directory (default runs/compare-<suite>-<date>-<time>)."""
     quick: bool = False

@@ -1,5 +1,7 @@
 """Named learner settings name a learner and its hyper-parameters; applying one sets both."""
 
+import dataclasses
+
 import pytest
 
 from otshare.agents.config import DQNConfig, SACConfig
@@ -17,6 +19,9 @@ def test_applying_a_setting_sets_the_learner_and_its_hyper_parameters():
     stock = LEARNER_SETTINGS["minigrid-dqn"].apply(base)
     assert stock.algo == "dqn" and stock.dqn.encoder == "conv" and stock.dqn.num_envs == 8
     assert stock.num_envs == 8 and base.num_envs == 1
+    gap = LEARNER_SETTINGS["minigrid-al"].apply(base)  # minigrid-dqn plus advantage learning
+    assert gap.dqn == dataclasses.replace(stock.dqn, advantage_learning=0.9)
+    assert stock.dqn.advantage_learning == 0.0
 
 
 def test_a_setting_of_a_learner_that_trains_alone_shares_nothing():

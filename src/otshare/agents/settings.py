@@ -13,6 +13,9 @@ name                what
 ``minigrid-dqn``    for MiniGrid's stock tasks (the ``mt3``/``mt5`` suites): double/dueling
                     3-step DQN on MOORE's small CNN, 8 envs per task, an update every 4th env
                     step, 5000 random steps, epsilon over 15k updates (60k steps per task)
+``minigrid-al``     ``minigrid-dqn`` with the advantage-learning target (alpha 0.9, Bellemare
+                    et al. 2016), which keeps its greedy policy from turning on the spot or
+                    repeating a no-op (docs/agents.md, "Advantage learning")
 ``minigrid-nstep``  SAC for MiniGrid's stock tasks before ``minigrid-dqn``: 5-step returns, a
                     100k buffer and 5000 uniformly random steps before learning; the rest as
                     Table 4.5
@@ -59,15 +62,18 @@ class LearnerSetting:
         return dataclasses.replace(config, **changes)
 
 
+_MINIGRID_DQN = DQNConfig(encoder="conv", num_envs=8, update_frequency=4, learning_starts=5_000,
+                          exploration_updates=15_000)
+
 LEARNER_SETTINGS: dict[str, LearnerSetting] = {
     "thesis": LearnerSetting("sac", SACConfig()),
     "sac-stable": LearnerSetting("sac", SACConfig(entropy_backup=False, n_step=3)),
     "minigrid-nstep": LearnerSetting(
         "sac", SACConfig(n_step=5, buffer_size=100_000, learning_starts=5_000)),
     "dqn": LearnerSetting("dqn", DQNConfig()),
-    "minigrid-dqn": LearnerSetting("dqn", DQNConfig(
-        encoder="conv", num_envs=8, update_frequency=4, learning_starts=5_000,
-        exploration_updates=15_000)),
+    "minigrid-dqn": LearnerSetting("dqn", _MINIGRID_DQN),
+    "minigrid-al": LearnerSetting("dqn", dataclasses.replace(_MINIGRID_DQN,
+                                                             advantage_learning=0.9)),
 }
 """Every named learner setting (``--learner``)."""
 
