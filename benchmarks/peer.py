@@ -90,6 +90,38 @@ def evaluate(act, task: str, seed: int, episodes: int) -> float:
     return total / episodes
 
 
+def memoryless_ceiling(task: str, seed: int, episodes: int) -> float | None:
+    """The best return a policy without memory can be sure of on a MiniGrid Memory task's
+    evaluation episodes of ``seed``: the better of "always the upper object" and "always the
+    lower one", each on its shortest path (forward to the end of the hallway, turn, one step),
+    over the same episodes the learners are evaluated on; None for any other task.
+
+    The cue is drawn independently of the layout, so one of the two sides is right in about
+    half the episodes; which side is the better one depends on the seed's episodes.
+    """
+    from minigrid.envs.memory import MemoryEnv
+
+    from otshare.envs import make_env
+    from otshare.seeds import eval_seed
+
+    env = make_env(task)
+    if not isinstance(env.unwrapped, MemoryEnv):
+        env.close()
+        return None
+    upper = lower = 0.0
+    for e in range(episodes):
+        env.reset(seed=eval_seed(seed, 0, e))
+        u = env.unwrapped
+        steps = int(u.success_pos[0] - u.agent_pos[0]) + 2
+        reward = 1 - 0.9 * steps / u.max_steps
+        if u.success_pos[1] < u.height // 2:
+            upper += reward
+        else:
+            lower += reward
+    env.close()
+    return max(upper, lower) / episodes
+
+
 def setting_of(spec: str):
     """The learner setting ``spec`` names: ``NAME`` or ``NAME+FIELD=VALUE+...`` (VALUE a Python
     literal), the named setting with those hyper-parameters changed.
@@ -323,6 +355,15 @@ def main() -> None:
             value = max(by[k]["final"]["estimate"] for k in ours)
             targets.append({"name": f"{task}: moonshot final return", "value": value,
                             "target": MOONSHOT[task], "met": value >= MOONSHOT[task]})
+        ceiling = [memoryless_ceiling(task, s, args.episodes) for s in range(args.seeds)]
+        if ours and None not in ceiling:  # the moonshot on Memory tasks: at the ceiling
+            value = max(by[k]["final"]["estimate"] for k in ours)
+            level = float(np.mean(ceiling))
+            targets.append({"name": f"{task}: moonshot final return, at the memoryless ceiling "
+                                    f"(mean over seeds {level:.3f}, per seed "
+                                    f"{', '.join(f'{c:.3f}' for c in ceiling)}; within 0.02)",
+                            "value": value, "target": level - 0.02,
+                            "met": value >= level - 0.02})
     print(f"\n{'task':32s} {'learner':18s} {'final [95% CI]':26s} {'AUC [95% CI]':26s} s/run "
           f"falls>{STABLE_FALL}")
     for task, by in results.items():

@@ -47,3 +47,27 @@ def test_a_cached_run_is_read_not_trained_and_a_changed_setting_is_another_run(p
     monkeypatch.setitem(settings.LEARNER_SETTINGS, "dqn", changed)
     assert peer.cache_key(*args) != key
     assert peer.cache_key("sb3-ppo", *args[1:]) != peer.cache_key("sb3-dqn", *args[1:])
+
+
+def test_the_memoryless_ceiling_is_the_better_fixed_side_played_in_the_environment(peer):
+    from otshare.envs import make_env
+    from otshare.seeds import eval_seed
+
+    env = make_env("MiniGrid-MemoryS7-v0")
+    sides = {}
+    for turn in (0, 1):  # turn left: the upper object; turn right: the lower one
+        total = 0.0
+        for e in range(6):
+            env.reset(seed=eval_seed(3, 0, e))
+            u, r, done = env.unwrapped, 0.0, False
+            while u.agent_pos[0] < u.success_pos[0] and not done:  # forward to the end
+                _, r, done, _, _ = env.step(2)
+            if not done:
+                env.step(turn)
+                _, r, _, _, _ = env.step(2)
+            total += r
+        sides[turn] = total / 6
+    assert max(sides.values()) > 0 and min(sides.values()) < max(sides.values())
+    assert peer.memoryless_ceiling("MiniGrid-MemoryS7-v0", 3, 6) == pytest.approx(
+        max(sides.values()))
+    assert peer.memoryless_ceiling("MiniGrid-LavaGapS7-v0", 0, 2) is None
