@@ -39,7 +39,9 @@ floor is the best of its repeats (a floor); ours, the baseline and the trainer's
 medians of interleaved repeats. And the trainer's own call, as
 ``benchmarks/sac_update.py`` times it for SAC: ``otshare.train.round.replay_steps(dqn).self_step``,
 the update ``vmap``-ped over 3 tasks (MT3's), per agent-update (``vmapped3_s``, ratio
-``vmapped3_ratio``).
+``vmapped3_ratio``). And what ``minigrid-al``'s advantage-learning target adds (one more
+forward pass of the target network, at ``s``, batched with the one at ``s'``):
+``advantage_learning_cost``, its update's time over the plain update's, interleaved with them.
 """
 
 from __future__ import annotations
@@ -178,7 +180,7 @@ def leafwise_update_body(state, batch, weight, key):
     return new_state, {"q_loss": loss}
 
 
-def _inputs(encoder: str, batch: int, n_tasks: int | None = None):
+def _inputs(encoder: str, batch: int, n_tasks: int | None = None, advantage_learning=0.0):
     """A state (stacked over ``n_tasks`` if given), a batch and weights on the device."""
     import jax
     import jax.numpy as jnp
@@ -190,7 +192,7 @@ def _inputs(encoder: str, batch: int, n_tasks: int | None = None):
     from otshare.train import round as rnd
 
     spec = EnvSpec((7, 7, 3), N_ACTIONS, "image", (0.1, 0.2, 0.5))  # MiniGrid's scaling
-    config = DQNConfig(encoder=encoder, batch_size=batch)
+    config = DQNConfig(encoder=encoder, batch_size=batch, advantage_learning=advantage_learning)
     lead = () if n_tasks is None else (n_tasks,)
     if n_tasks is None:
         state = dqn.init(jax.random.PRNGKey(0), spec, config)
@@ -285,13 +287,15 @@ def kernel_counts(encoder: str, batch: int) -> dict:
     return out
 
 
-def update_fn(encoder: str, batch: int):
-    """One call of the jitted ``dqn.update`` (inputs on the device, blocking on the result)."""
+def update_fn(encoder: str, batch: int, advantage_learning: float = 0.0):
+    """One call of the jitted ``dqn.update`` (inputs on the device, blocking on the result);
+    ``advantage_learning`` > 0: ``minigrid-al``'s target (one more pass of the target network,
+    at ``s``)."""
     import jax
 
     from otshare.agents import dqn
 
-    state, batch_, weight = _inputs(encoder, batch)
+    state, batch_, weight = _inputs(encoder, batch, advantage_learning=advantage_learning)
     key, holder = jax.random.PRNGKey(1), [state]
 
     def step():
@@ -329,17 +333,21 @@ def main() -> None:
                          "after 20 updates: it no longer times the same update")
             samples = interleaved({"update": update_fn(encoder, batch),
                                    "leafwise": leafwise_fn(encoder, batch),
-                                   "vmapped3": vmapped_fn(encoder, batch, 3)},
+                                   "vmapped3": vmapped_fn(encoder, batch, 3),
+                                   "advantage": update_fn(encoder, batch, 0.9)},
                                   5 if args.quick else 15, 0.05 if args.quick else 0.2)
             took, leafwise, vmapped = (float(np.median(samples[k])) for k in
                                        ("update", "leafwise", "vmapped3"))
             vmapped /= 3  # per agent-update
+            advantage = float(np.median(samples["advantage"]))
             row = {"encoder": encoder, "batch": batch, "mflop": update_flops(encoder, batch) / 1e6,
                    "floor_s": floor, "update_s": took, "ratio": took / floor,
                    "leafwise_update_s": leafwise, "vs_leafwise": leafwise / took,
                    "leafwise_max_abs_diff_after_20": diff,
                    "kernels": kernel_counts(encoder, batch),
-                   "vmapped3_s": vmapped, "vmapped3_ratio": vmapped / floor}
+                   "vmapped3_s": vmapped, "vmapped3_ratio": vmapped / floor,
+                   "advantage_learning_update_s": advantage,
+                   "advantage_learning_cost": advantage / took}
             if encoder == "conv":
                 row["flax_conv_update_s"] = flax_conv_seconds(batch, args.quick)
                 row["vs_flax_conv"] = row["flax_conv_update_s"] / took
@@ -347,6 +355,7 @@ def main() -> None:
             print(f"{encoder:8s} {batch:5d} {row['mflop']:7.2f} {floor * 1e6:9.1f} "
                   f"{took * 1e6:10.1f} {row['ratio']:5.2f} {leafwise * 1e6:11.1f} "
                   f"{row['vs_leafwise']:11.2f} {vmapped * 1e6:11.1f} {row['vmapped3_ratio']:6.2f}"
+                  + f"   advantage learning x{row['advantage_learning_cost']:.2f}"
                   + f"   fusions {row['kernels']['update']['fusions']} "
                   f"(leaf by leaf {row['kernels']['leafwise']['fusions']})"
                   + (f"   nn.Conv {row['flax_conv_update_s'] * 1e6:.1f} us, "
