@@ -34,7 +34,8 @@ AUC (mean over every evaluation), each the mean over seeds with a 95% bootstrap 
 (``otshare.experiments.aggregate.bootstrap_ci``), the wall time per run, and the seeds whose
 curve falls by more than 0.3 after first reaching 0.9 (:func:`fall_after`). The JSON records the
 targets of issue 17: per task, the best of ours against the better SB3 learner (the CI of the
-final-return difference above -0.02), the stability of ours, and the moonshot thresholds.
+final-return difference above -0.02), the stability of ours, and the moonshot thresholds (on a
+MiniGrid Memory task: within 0.02 of its memoryless ceiling, :func:`memoryless_ceiling`).
 """
 
 from __future__ import annotations
