@@ -65,18 +65,19 @@ def main(argv: list[str] | None = None) -> int:
 
     import numpy as np
 
-    from otshare.envs import make_env
     from otshare.seeds import eval_seed
-    from otshare.train.policy import load_learner_state, load_policy
+    from otshare.train.policy import load_policy
+    from otshare.train.run_dir import RunPaths, read_run_config
+    from otshare.train.tasks import make_task_env
 
     try:
-        config, _ = load_learner_state(args.run_dir, args.task_index)
         policy = load_policy(args.run_dir, args.task_index, greedy=True)
+        config = read_run_config(RunPaths(args.run_dir))
     except (FileNotFoundError, ValueError) as err:
         print(f"eval_outcomes.py: {err}", file=sys.stderr)
         return 2
     task = config.tasks[args.task_index]
-    env = make_env(task)
+    env = make_task_env(config.task_specs[args.task_index])  # as the trainer's evaluation
     rng = np.random.default_rng(0)
     episodes = config.eval_episodes if args.episodes is None else args.episodes
     counts = collections.Counter()

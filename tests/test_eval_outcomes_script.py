@@ -32,3 +32,8 @@ def test_epsilon_one_plays_uniformly_random_actions():
     env = make_env("MiniGrid-Empty-5x5-v0")
     _, _, actions = eval_outcomes.play(lambda obs: 6, env, 0, 1.0, np.random.default_rng(1))
     assert set(actions) - {6}  # the policy's action alone would be all 6s
+
+
+def test_a_folder_that_is_not_a_run_is_refused_with_exit_code_2(tmp_path, capsys):
+    assert eval_outcomes.main([str(tmp_path)]) == 2
+    assert "is not a run directory" in capsys.readouterr().err
