@@ -54,6 +54,10 @@ def test_a_comparison_of_a_suite_before_its_learner_changed_is_continued_by_name
     assert learner_that_continues(config_json(base), base) is None  # nothing to add
     other_budget = config_json(dataclasses.replace(base, sac=SACConfig(), total_steps=6000))
     assert learner_that_continues(other_budget, base) is None  # not a learner's difference
+    mt3 = get_suite("mt3").train_config()  # minigrid-al since 2026-12-21
+    from otshare.agents.settings import LEARNER_SETTINGS
+    made_with_dqn = config_json(LEARNER_SETTINGS["minigrid-dqn"].apply(mt3))
+    assert learner_that_continues(made_with_dqn, mt3) == "minigrid-dqn"
 
 
 def test_the_main_job_on_a_folder_made_with_thesis_names_the_flag_that_continues_it(

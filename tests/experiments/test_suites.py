@@ -28,14 +28,15 @@ def test_every_suite_declares_valid_groups(name):
     assert suite.train_config().total_steps == suite.steps_per_task * len(suite.tasks)
 
 
-def test_the_stock_minigrid_suites_train_with_minigrid_dqn_in_whole_rounds():
+def test_the_stock_minigrid_suites_train_with_minigrid_al_in_whole_rounds():
     from otshare.agents.settings import LEARNER_SETTINGS
 
     for name in ("mt3", "mt5"):
         suite = get_suite(name)
         config = suite.train_config()
-        assert suite.learner == "minigrid-dqn"
-        assert config.algo == "dqn" and config.dqn == LEARNER_SETTINGS["minigrid-dqn"].hp
+        assert suite.learner == "minigrid-al"
+        assert config.algo == "dqn" and config.dqn == LEARNER_SETTINGS["minigrid-al"].hp
+        assert config.dqn.advantage_learning == 0.9
         assert config.agent_steps == 200_000 and config.eval_every == 10_000
         # a derived budget that is not whole rounds of 8 envs is rounded down, not refused
         small = suite.train_config(25_000, eval_points=10)

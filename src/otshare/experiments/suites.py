@@ -40,6 +40,11 @@ The five suites of otshare's own rooms learn with ``sac-stable`` (since 2026-12-
 ``thesis``, which collapses on them once a room is solved: docs/results/stability-2026-12-18).
 Pass ``--learner thesis`` to compare on them with Table 4.5's SAC. The ``relabel`` reward label
 needs one-step targets, so on these suites it needs ``--sac.n-step 1``.
+
+``mt3`` and ``mt5`` learn with ``minigrid-al`` (since 2026-12-21, after its peer benchmark and
+the ``mt3`` comparison with it: docs/results/peer-2026-12-21, docs/results/mt3-2026-12-21);
+before, with ``minigrid-dqn``. A comparison folder made with that one is continued with
+``--learner minigrid-dqn`` (``otshare compare`` names the flag).
 """
 
 from __future__ import annotations
@@ -102,12 +107,12 @@ _MT3 = ("MiniGrid-LavaGapS7-v0", "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-Memor
 _MC = "OTShare/MultiColorRoom-v0"
 
 SUITES: dict[str, Suite] = {s.name: s for s in (
-    Suite("mt3", _MT3, (), "minigrid-dqn", 200_000,
+    Suite("mt3", _MT3, (), "minigrid-al", 200_000,
           "MOORE's MT3: lava gap, red-blue doors, memory (stock MiniGrid, 7 actions)",
           "Hendawy et al., ICLR 2024; github.com/AhmedMagdyHendawy/MOORE run_minigrid_ppo_mt.py"),
     Suite("mt5", ("MiniGrid-DoorKey-6x6-v0", "MiniGrid-LavaGapS7-v0",
                   "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-DistShift1-v0",
-                  "MiniGrid-MemoryS11-v0"), (), "minigrid-dqn", 200_000,
+                  "MiniGrid-MemoryS11-v0"), (), "minigrid-al", 200_000,
           "MOORE's MT5: MT3 plus door-key and distributional shift (stock MiniGrid, 7 actions)",
           "Hendawy et al., ICLR 2024; github.com/AhmedMagdyHendawy/MOORE run_minigrid_ppo_mt.py"),
     Suite("families", ("OTShare/EmptyRoom-TopLeft-v0", "OTShare/EmptyRoom-TopLeft-v0:size=8",
