@@ -373,13 +373,19 @@ def _title(plan: dict) -> str:
 
 def learner_summary(algo: str, hp: dict) -> str:
     """The report header's learner: its name and the stored settings a reader needs to tell the
-    named settings apart (``thesis`` and ``sac-stable`` differ in n_step and the entropy bonus).
+    named settings apart (``thesis`` and ``sac-stable`` differ in n_step and the entropy bonus,
+    ``minigrid-dqn`` and ``minigrid-al`` in the advantage-learning target).
 
     >>> learner_summary("sac", {"n_step": 3, "entropy_backup": False, "buffer_size": 10000,
     ...                         "learning_starts": 400})
     'SAC (n_step 3, no entropy bonus in the target, buffer 10000, learning starts 400)'
+    >>> learner_summary("dqn", {"n_step": 3, "advantage_learning": 0.9, "buffer_size": 100000,
+    ...                         "learning_starts": 5000})
+    'DQN (n_step 3, advantage learning 0.9, buffer 100000, learning starts 5000)'
     """
     entropy = "" if hp.get("entropy_backup", True) else ", no entropy bonus in the target"
+    gap = hp.get("advantage_learning", 0.0)
+    entropy += f", advantage learning {gap:g}" if gap else ""
     return (f"{algo.upper()} (n_step {hp.get('n_step', 1)}{entropy}, buffer "
             f"{hp.get('buffer_size')}, learning starts {hp.get('learning_starts')})")
 
