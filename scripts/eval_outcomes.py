@@ -6,6 +6,7 @@ Usage::
 
     .venv/bin/python scripts/eval_outcomes.py runs/my-run                    # task 0, greedy
     .venv/bin/python scripts/eval_outcomes.py runs/my-run --task-index 1 --epsilon 0.05
+    .venv/bin/python scripts/eval_outcomes.py runs/my-run --attr red_door.is_open
 
 Plays the run's last checkpoint (:func:`otshare.train.policy.load_policy`, greedy actions; with
 ``--epsilon E`` a uniformly random action instead with probability E) on the run's evaluation
@@ -14,6 +15,9 @@ trainer's evaluation does) and prints one line per episode: ``success`` (a posit
 ``failure`` (ended with return 0 before the time limit) or ``time-out`` (truncated), its length,
 and its most frequent action with its share of the episode. A greedy policy whose episodes time
 out on one repeated action is stuck on a no-op or a turn (docs/agents.md, "Advantage learning").
+``--attr PATH`` (repeatable) adds, per episode, the value of a dotted attribute of the unwrapped
+environment when the episode ended, e.g. ``red_door.is_open`` on RedBlueDoors: whether an agent
+that timed out had opened the red door.
 """
 
 from __future__ import annotations
@@ -35,6 +39,17 @@ def outcome(total_return: float, truncated: bool) -> str:
     if total_return > 0:
         return "success"
     return "time-out" if truncated else "failure"
+
+
+def attribute(env, path: str):
+    """The value of the dotted attribute ``path`` of ``env.unwrapped``; ``ValueError`` naming the
+    part that is missing."""
+    value = env.unwrapped
+    for part in path.split("."):
+        if not hasattr(value, part):
+            raise ValueError(f"the environment has no attribute {path!r} ({part!r} is missing)")
+        value = getattr(value, part)
+    return value
 
 
 def play(policy, env, seed: int, epsilon: float, rng) -> tuple[float, bool, list[int]]:
@@ -59,6 +74,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="episodes to play (default: the run's eval_episodes)")
     parser.add_argument("--epsilon", type=float, default=0.0,
                         help="probability of a uniformly random action (default 0: greedy)")
+    parser.add_argument("--attr", action="append", default=[], metavar="PATH",
+                        help="dotted attribute of the unwrapped env to print at each episode's "
+                             "end, e.g. red_door.is_open (repeatable)")
     args = parser.parse_args(argv)
     if not 0.0 <= args.epsilon <= 1.0:
         parser.error(f"--epsilon must be in [0, 1], got {args.epsilon}")
@@ -87,8 +105,13 @@ def main(argv: list[str] | None = None) -> int:
         kind = outcome(total, truncated)
         counts[kind] += 1
         action, n = collections.Counter(actions).most_common(1)[0]
+        try:
+            extra = "".join(f", {p} {attribute(env, p)}" for p in args.attr)
+        except ValueError as err:
+            print(f"eval_outcomes.py: {err}", file=sys.stderr)
+            return 2
         print(f"episode {e}: {kind:8s} return {total:.3f}  {len(actions)} steps, most often "
-              f"action {action} ({n / len(actions):.0%})")
+              f"action {action} ({n / len(actions):.0%}){extra}")
     env.close()
     print(f"{task}: " + ", ".join(f"{counts[k]} {k}" for k in ("success", "failure", "time-out")))
     return 0

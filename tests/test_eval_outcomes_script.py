@@ -37,3 +37,13 @@ def test_epsilon_one_plays_uniformly_random_actions():
 def test_a_folder_that_is_not_a_run_is_refused_with_exit_code_2(tmp_path, capsys):
     assert eval_outcomes.main([str(tmp_path)]) == 2
     assert "is not a run directory" in capsys.readouterr().err
+
+
+def test_an_attribute_of_the_episode_end_is_read_from_the_unwrapped_env():
+    env = make_env("MiniGrid-RedBlueDoors-6x6-v0")
+    env.reset(seed=0)
+    assert eval_outcomes.attribute(env, "red_door.is_open") is False
+    env.unwrapped.red_door.is_open = True
+    assert eval_outcomes.attribute(env, "red_door.is_open") is True
+    with pytest.raises(ValueError, match="'green_door' is missing"):
+        eval_outcomes.attribute(env, "green_door.is_open")
