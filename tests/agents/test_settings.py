@@ -36,3 +36,12 @@ def test_the_sac_view_keeps_the_sac_settings_only():
     assert sac_setting("thesis") == SACConfig()
     with pytest.raises(ValueError, match="'dqn' is a dqn setting, not a SAC one"):
         sac_setting("dqn")
+
+
+def test_a_runs_header_tells_minigrid_al_from_minigrid_dqn():
+    from otshare.agents.registry import get_learner
+
+    describe = get_learner("dqn").describe
+    al, plain = LEARNER_SETTINGS["minigrid-al"].hp, LEARNER_SETTINGS["minigrid-dqn"].hp
+    assert "advantage learning 0.9" in describe(al)
+    assert "advantage" not in describe(plain) and describe(plain).startswith("DQN (double dueling")

@@ -58,7 +58,8 @@ def _describe_sac(hp) -> str:
 
 def _describe_dqn(hp) -> str:
     parts = [p for p, on in (("double", hp.double), ("dueling", hp.dueling)) if on]
-    return f"DQN ({' '.join(parts) or 'plain'}, {_replay_parts(hp)})"
+    gap = f", advantage learning {hp.advantage_learning:g}" if hp.advantage_learning else ""
+    return f"DQN ({' '.join(parts) or 'plain'}{gap}, {_replay_parts(hp)})"
 
 
 def _describe_ppo(hp) -> str:
