@@ -99,17 +99,20 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(0)
     episodes = config.eval_episodes if args.episodes is None else args.episodes
     counts = collections.Counter()
+    env.reset(seed=eval_seed(config.seed, args.task_index, 0))
+    try:  # a wrong --attr is refused before any episode is played
+        for path in args.attr:
+            attribute(env, path)
+    except ValueError as err:
+        print(f"eval_outcomes.py: {err}", file=sys.stderr)
+        return 2
     for e in range(episodes):
         total, truncated, actions = play(policy, env, eval_seed(config.seed, args.task_index, e),
                                          args.epsilon, rng)
         kind = outcome(total, truncated)
         counts[kind] += 1
         action, n = collections.Counter(actions).most_common(1)[0]
-        try:
-            extra = "".join(f", {p} {attribute(env, p)}" for p in args.attr)
-        except ValueError as err:
-            print(f"eval_outcomes.py: {err}", file=sys.stderr)
-            return 2
+        extra = "".join(f", {p} {attribute(env, p)}" for p in args.attr)
         print(f"episode {e}: {kind:8s} return {total:.3f}  {len(actions)} steps, most often "
               f"action {action} ({n / len(actions):.0%}){extra}")
     env.close()

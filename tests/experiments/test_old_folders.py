@@ -45,6 +45,7 @@ def test_an_interrupted_run_of_an_earlier_version_is_continued(tmp_path):
 
 
 def test_a_comparison_of_a_suite_before_its_learner_changed_is_continued_by_name():
+    from otshare.agents.settings import LEARNER_SETTINGS
     from otshare.experiments.comparison import learner_that_continues
     from otshare.experiments.suites import get_suite
 
@@ -55,7 +56,6 @@ def test_a_comparison_of_a_suite_before_its_learner_changed_is_continued_by_name
     other_budget = config_json(dataclasses.replace(base, sac=SACConfig(), total_steps=6000))
     assert learner_that_continues(other_budget, base) is None  # not a learner's difference
     mt3 = get_suite("mt3").train_config()  # minigrid-al since 2026-12-21
-    from otshare.agents.settings import LEARNER_SETTINGS
     made_with_dqn = config_json(LEARNER_SETTINGS["minigrid-dqn"].apply(mt3))
     assert learner_that_continues(made_with_dqn, mt3) == "minigrid-dqn"
 

@@ -383,10 +383,10 @@ def learner_summary(algo: str, hp: dict) -> str:
     ...                         "learning_starts": 5000})
     'DQN (n_step 3, advantage learning 0.9, buffer 100000, learning starts 5000)'
     """
-    entropy = "" if hp.get("entropy_backup", True) else ", no entropy bonus in the target"
+    target = "" if hp.get("entropy_backup", True) else ", no entropy bonus in the target"
     gap = hp.get("advantage_learning", 0.0)
-    entropy += f", advantage learning {gap:g}" if gap else ""
-    return (f"{algo.upper()} (n_step {hp.get('n_step', 1)}{entropy}, buffer "
+    target += f", advantage learning {gap:g}" if gap else ""
+    return (f"{algo.upper()} (n_step {hp.get('n_step', 1)}{target}, buffer "
             f"{hp.get('buffer_size')}, learning starts {hp.get('learning_starts')})")
 
 
