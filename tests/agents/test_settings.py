@@ -45,3 +45,12 @@ def test_a_runs_header_tells_minigrid_al_from_minigrid_dqn():
     al, plain = LEARNER_SETTINGS["minigrid-al"].hp, LEARNER_SETTINGS["minigrid-dqn"].hp
     assert "advantage learning 0.9" in describe(al)
     assert "advantage" not in describe(plain) and describe(plain).startswith("DQN (double dueling")
+
+
+def test_a_runs_header_tells_sac_stable_from_thesis():
+    from otshare.agents.registry import get_learner
+
+    describe = get_learner("sac").describe
+    stable, thesis = LEARNER_SETTINGS["sac-stable"].hp, LEARNER_SETTINGS["thesis"].hp
+    assert "no entropy bonus in the target" in describe(stable)
+    assert "entropy" not in describe(thesis) and describe(thesis).startswith("SAC (n-step 1,")

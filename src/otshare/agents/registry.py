@@ -53,7 +53,8 @@ def _replay_parts(hp) -> str:
 
 
 def _describe_sac(hp) -> str:
-    return f"SAC ({_replay_parts(hp)})"
+    target = "" if hp.entropy_backup else "no entropy bonus in the target, "
+    return f"SAC ({target}{_replay_parts(hp)})"
 
 
 def _describe_dqn(hp) -> str:

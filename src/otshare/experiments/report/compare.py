@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from otshare.agents.registry import learner_of
+from otshare.config import config_from_dict
 from otshare.experiments import aggregate as agg
 from otshare.experiments.comparison import COMPARE_FILE, MIN_TASKS, RUNS_DIR, arm_of
 from otshare.experiments.report.common import (
@@ -371,23 +373,28 @@ def _title(plan: dict) -> str:
     return f"otshare compare: {what}"
 
 
-def learner_summary(algo: str, hp: dict) -> str:
-    """The report header's learner: its name and the stored settings a reader needs to tell the
-    named settings apart (``thesis`` and ``sac-stable`` differ in n_step and the entropy bonus,
-    ``minigrid-dqn`` and ``minigrid-al`` in the advantage-learning target).
+def learner_summary(base: dict) -> str:
+    """The report header's learner: the phrase a run's opening line gives it
+    (:attr:`otshare.agents.registry.Learner.describe`), from the comparison's stored base
+    configuration, so the report and the runs name a setting the same way (``thesis`` and
+    ``sac-stable`` differ in n_step and the entropy bonus, ``minigrid-dqn`` and ``minigrid-al`` in
+    the advantage-learning target). A base this version cannot read (a folder written by one
+    whose settings have since been renamed) gives the learner's name alone.
 
-    >>> learner_summary("sac", {"n_step": 3, "entropy_backup": False, "buffer_size": 10000,
-    ...                         "learning_starts": 400})
-    'SAC (n_step 3, no entropy bonus in the target, buffer 10000, learning starts 400)'
-    >>> learner_summary("dqn", {"n_step": 3, "advantage_learning": 0.9, "buffer_size": 100000,
-    ...                         "learning_starts": 5000})
-    'DQN (n_step 3, advantage learning 0.9, buffer 100000, learning starts 5000)'
+    >>> learner_summary({"algo": "sac", "sac": {"n_step": 3, "entropy_backup": False,
+    ...                                         "buffer_size": 10000, "learning_starts": 400}})
+    'SAC (no entropy bonus in the target, n-step 3, buffer 10000, batch 256, 400 random steps first)'
+    >>> learner_summary({"algo": "dqn", "dqn": {"n_step": 3, "advantage_learning": 0.9}})
+    'DQN (double dueling, advantage learning 0.9, n-step 3, buffer 100000, batch 64, 1000 random steps first)'
+    >>> learner_summary({"algo": "dqn", "dqn": {"no_such_setting": 1}})
+    'dqn (settings not readable by this version)'
     """
-    target = "" if hp.get("entropy_backup", True) else ", no entropy bonus in the target"
-    gap = hp.get("advantage_learning", 0.0)
-    target += f", advantage learning {gap:g}" if gap else ""
-    return (f"{algo.upper()} (n_step {hp.get('n_step', 1)}{target}, buffer "
-            f"{hp.get('buffer_size')}, learning starts {hp.get('learning_starts')})")
+    try:
+        config = config_from_dict(base, "the comparison's base configuration")
+    except ValueError:
+        return f"{base.get('algo', 'sac')} (settings not readable by this version)"
+    learner = learner_of(config)
+    return learner.describe(learner.hyper(config))
 
 
 def build_compare_report(root: Path) -> Path:
@@ -409,8 +416,6 @@ def build_compare_report(root: Path) -> Path:
     doc = _Doc(quick)
     doc.add(f"# {_title(plan)}" + (" (QUICK: reduced seeds and steps)" if quick else ""), "")
     base = plan.get("base", {})
-    algo = base.get("algo", "sac")
-    hp = base.get(algo, {}) or {}  # the learner's hyper-parameters
     n = max(len(plan.get("tasks", [])), 1)
     wall = plan.get("wall_time_s")
     m = plan.get("machine", {})
@@ -420,7 +425,7 @@ def build_compare_report(root: Path) -> Path:
             f"{', '.join(map(str, plan.get('seeds', [])))}",
             f"- {base.get('total_steps')} environment steps in all "
             f"({int(base.get('total_steps', 0)) // n} per task); learner: "
-            f"{learner_summary(algo, hp)}; share with "
+            f"{learner_summary(base)}; share with "
             f"{base.get('share_with')}; {base.get('eval_episodes')} evaluation episodes every "
             f"{base.get('eval_every')} steps per task",
             f"- run {plan.get('first_started')} to {plan.get('finished')}, "
