@@ -12,19 +12,23 @@ def test_mean_and_iqm_by_hand():
     assert agg.iqm([0, 1, 2, 3, 4, 5, 6, 100]) == pytest.approx(3.5)
     # 4 entries: middle two
     assert agg.iqm([[10.0, 1.0], [4.0, 2.0]]) == pytest.approx((2 + 4) / 2)
-    # 6 entries: cut 1.5 on each side -> half of x[1], x[2], x[3], half of x[4]
-    x = [1.0, 2.0, 3.0, 4.0, 5.0, 60.0]
-    assert agg.iqm(x) == pytest.approx((0.5 * 2 + 3 + 4 + 0.5 * 5) / 3)
+    # 7 entries: floor(7 / 4) = 1 cut on each side -> mean of x[1..5]
+    x = [0.0, 2.0, 3.0, 4.0, 5.0, 9.0, 60.0]
+    assert agg.iqm(x) == pytest.approx((2 + 3 + 4 + 5 + 9) / 5)
+    # 15 entries (5 seeds x 3 tasks): 3 cut on each side
+    x = np.arange(15.0) ** 2
+    assert agg.iqm(x.reshape(5, 3)) == pytest.approx(np.mean(x[3:12]))
     # one and two entries: the value, the mean
     assert agg.iqm([7.0]) == 7.0
     assert agg.iqm([1.0, 3.0]) == 2.0
 
 
-def test_iqm_matches_scipy_trim_mean_when_quarter_is_whole():
+def test_iqm_matches_scipy_trim_mean():
     from scipy.stats import trim_mean
 
-    x = np.random.default_rng(3).normal(size=40)
-    assert agg.iqm(x) == pytest.approx(trim_mean(x, 0.25))
+    for n in (40, 15, 7, 6):
+        x = np.random.default_rng(n).normal(size=n)
+        assert agg.iqm(x) == pytest.approx(trim_mean(x, 0.25))
 
 
 def test_bootstrap_ci_is_the_float64_recomputation_with_the_same_seed():

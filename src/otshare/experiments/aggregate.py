@@ -1,7 +1,12 @@
-r"""Statistics over seeds: mean, interquartile mean, stratified bootstrap confidence intervals.
+r"""Statistics over seeds as the field reports them (rliable: Agarwal et al. 2021, "Deep RL at
+the edge of the statistical precipice", NeurIPS): mean and interquartile mean with stratified
+bootstrap confidence intervals, the probability of improvement, performance profiles.
 
-Pure functions on NumPy arrays (and on the row dictionaries of ``metrics.csv``), in the spirit of
-rliable (Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice").
+Pure functions on NumPy arrays (and on the row dictionaries of ``metrics.csv``). Each is the
+definition of rliable 1.2.0 (``rliable.metrics``, ``rliable.library``), and the tests compare
+them with rliable on test matrices (tests/experiments/test_aggregate.py). They are written here,
+vectorised, rather than called from rliable, which brings pandas, seaborn and arch with it and
+runs its bootstrap through arch one resample at a time.
 
 Scores are arranged as a matrix ``scores[run, task]``: one row per independent run (seed), one
 column per task (a *stratum*). The point estimates pool every entry:
@@ -9,11 +14,13 @@ column per task (a *stratum*). The point estimates pool every entry:
 .. math::
 
     \bar{x} = \frac{1}{RT}\sum_{r,t} x_{rt}, \qquad
-    \mathrm{IQM}(x) = \text{mean of the middle 50\% of the sorted } RT \text{ entries},
+    \mathrm{IQM}(x) = \text{mean of the sorted } RT \text{ entries without the lowest and
+    highest } \lfloor RT/4 \rfloor,
 
-where the IQM discards the bottom and top 25% of the entries (fractional entries at the cut are
-weighted, exactly as ``scipy.stats.trim_mean(x, 0.25)`` does when 25% of the count is whole; see
-:func:`iqm`).
+as ``scipy.stats.trim_mean(x, 0.25, axis=None)`` (rliable's ``aggregate_iqm``). Between two
+methods X and Y, the probability of improvement averages over tasks the Mann-Whitney statistic
+of each task's runs (:func:`probability_of_improvement`); a performance profile is the share of
+runs and tasks scoring above each threshold (:func:`performance_profile`).
 
 The 95% *stratified bootstrap* CI resamples, for each task independently, ``R`` runs with
 replacement from that task's ``R`` runs (so every task keeps its weight), recomputes the statistic
@@ -33,12 +40,17 @@ import numpy as np
 __all__ = [
     "CI",
     "Curve",
+    "Profile",
     "auc",
     "bootstrap_ci",
     "bootstrap_groups",
+    "improvement_ci",
     "iqm",
     "learning_curve",
     "mean",
+    "performance_profile",
+    "probability_of_improvement",
+    "profile_ci",
     "summarize",
 ]
 
@@ -71,25 +83,73 @@ def mean(scores) -> float:
 
 
 def iqm(scores) -> float:
-    """Interquartile mean: the mean of the middle 50% of all entries of ``scores``.
-
-    With ``n`` entries sorted, the lowest and highest ``n/4`` are removed; when ``n/4`` is not a
-    whole number the entries straddling the cuts count with the fraction left inside (so the IQM
-    is continuous in the data and equals the mean of the 2 middle values of 4, the middle value of
-    1 or 2 entries' mean, etc.).
+    """Interquartile mean: the mean of all entries of ``scores`` without the lowest and highest
+    ``floor(n / 4)`` of the ``n`` (``scipy.stats.trim_mean(x, 0.25, axis=None)``, rliable's
+    ``aggregate_iqm``).
 
     >>> iqm([1.0, 2.0, 3.0, 4.0])   # middle two: (2 + 3) / 2
     2.5
     >>> iqm([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 100.0])   # middle four: 2, 3, 4, 5
     3.5
+    >>> iqm([0.0, 1.0, 2.0, 3.0, 10.0])   # one cut from each end: (1 + 2 + 3) / 3
+    2.0
     """
     x = np.sort(_matrix(scores).ravel())
-    n = x.size
-    cut = n / 4.0
-    # weight of each sorted entry i (covering [i, i+1)) inside [cut, n - cut)
-    lo = np.arange(n, dtype=np.float64)
-    w = np.clip(np.minimum(lo + 1, n - cut) - np.maximum(lo, cut), 0.0, 1.0)
-    return float(np.sum(w * x) / np.sum(w))
+    cut = x.size // 4
+    return float(x[cut:x.size - cut].mean())
+
+
+def _iqm_rows(x: np.ndarray) -> np.ndarray:
+    """:func:`iqm` of every resample ``x[b]`` of a (n_boot, runs, tasks) array at once."""
+    flat = np.sort(x.reshape(x.shape[0], -1), axis=1)
+    cut = flat.shape[1] // 4
+    return flat[:, cut:flat.shape[1] - cut].mean(axis=1)
+
+
+def probability_of_improvement(x, y) -> float:
+    r"""The probability that a run of method X scores above a run of Y on the same task,
+    averaged over tasks (rliable's ``probability_of_improvement``):
+
+    .. math::
+
+        P(X > Y) = \frac{1}{T}\sum_t \frac{1}{R_x R_y}\sum_{i,j}
+        \left([x_{it} > y_{jt}] + \tfrac12 [x_{it} = y_{jt}]\right),
+
+    each task's term the Mann-Whitney U statistic of its runs over ``R_x R_y``.
+
+    Parameters
+    ----------
+    x, y : array_like, shape (runs_x, tasks) and (runs_y, tasks)
+        The methods' scores (a 1-D array is one task); the run counts may differ.
+
+    >>> probability_of_improvement([[1.0], [2.0]], [[0.0], [2.0]])   # (1 + 1 + 0 + 0.5) / 4
+    0.625
+    """
+    a, b = _matrix(x), _matrix(y)
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"x and y must have the same tasks (columns), got {a.shape[1]} and "
+                         f"{b.shape[1]}")
+    return float(_poi(a[None], b[None])[0])
+
+
+def _poi(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`probability_of_improvement` of every resample pair ``a[k]``, ``b[k]``
+    (k, runs, tasks)."""
+    diff = a[:, :, None, :] - b[:, None, :, :]  # (k, runs_x, runs_y, tasks)
+    wins = (diff > 0).mean(axis=(1, 2)) + 0.5 * (diff == 0).mean(axis=(1, 2))
+    return wins.mean(axis=-1)
+
+
+def performance_profile(scores, taus) -> np.ndarray:
+    """The run-score distribution (rliable's ``create_performance_profile`` with
+    ``use_score_distribution=True``): for each threshold ``tau`` the share of all entries of
+    ``scores`` (runs, tasks) above it.
+
+    >>> performance_profile([[0.0, 0.5], [1.0, 1.0]], [0.0, 0.5, 1.0]).tolist()
+    [0.75, 0.5, 0.0]
+    """
+    x = _matrix(scores)
+    return (x.ravel()[None, :] > np.asarray(taus, np.float64)[:, None]).mean(axis=1)
 
 
 @dataclass(frozen=True)
@@ -155,16 +215,14 @@ def bootstrap_ci(
     estimate = float(statistic(x))
     if runs == 1:
         return CI(estimate, estimate, estimate)
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, runs, size=(n_boot, runs, tasks))
-    cols = np.arange(tasks)[None, None, :]
-    resampled = x[idx, cols]  # (n_boot, runs, tasks)
+    resampled = _stratified(x, n_boot, np.random.default_rng(seed))  # (n_boot, runs, tasks)
     if statistic is mean:
         stats = resampled.mean(axis=(1, 2))
+    elif statistic is iqm:
+        stats = _iqm_rows(resampled)
     else:
         stats = np.array([statistic(r) for r in resampled])
-    alpha = (1 - confidence) / 2
-    low, high = np.quantile(stats, [alpha, 1 - alpha])
+    low, high = _percentiles(stats, confidence)
     return CI(estimate, float(low), float(high))
 
 
@@ -221,6 +279,69 @@ def bootstrap_groups(
     alpha = (1 - confidence) / 2
     low, high = np.quantile(stats, [alpha, 1 - alpha])
     return CI(estimate, float(low), float(high))
+
+
+def _stratified(x: np.ndarray, n_boot: int, rng: np.random.Generator) -> np.ndarray:
+    """``n_boot`` stratified resamples of ``x`` (runs, tasks): each task's runs drawn with
+    replacement from its own runs; shape (n_boot, runs, tasks)."""
+    runs, tasks = x.shape
+    idx = rng.integers(0, runs, size=(n_boot, runs, tasks))
+    return x[idx, np.arange(tasks)[None, None, :]]
+
+
+def _percentiles(stats: np.ndarray, confidence: float) -> tuple[np.ndarray, np.ndarray]:
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(stats, [alpha, 1 - alpha], axis=0)
+    return low, high
+
+
+def improvement_ci(x, y, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED,
+                   confidence: float = 0.95) -> CI:
+    """:func:`probability_of_improvement` of X over Y with its stratified bootstrap percentile
+    interval, X's and Y's runs resampled independently within each task (rliable's
+    ``StratifiedIndependentBootstrap``)."""
+    a, b = _matrix(x), _matrix(y)
+    estimate = probability_of_improvement(a, b)
+    if a.shape[0] == 1 and b.shape[0] == 1:
+        return CI(estimate, estimate, estimate)
+    rng = np.random.default_rng(seed)
+    stats = np.concatenate([_poi(_stratified(a, k, rng), _stratified(b, k, rng))
+                            for k in _chunks(n_boot, a, b)])
+    low, high = _percentiles(stats, confidence)
+    return CI(estimate, float(low), float(high))
+
+
+def _chunks(n_boot: int, a: np.ndarray, b: np.ndarray, cells: int = 2_000_000) -> list[int]:
+    """Resamples per vectorised batch of :func:`improvement_ci`, so that one batch's pairwise
+    array (batch x runs_x x runs_y x tasks) stays near ``cells`` entries."""
+    per = max(1, cells // max(1, a.shape[0] * b.shape[0] * a.shape[1]))
+    return [min(per, n_boot - k) for k in range(0, n_boot, per)]
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A performance profile: at each threshold ``taus[k]`` the share of runs and tasks above it
+    (``fraction``) with its stratified bootstrap interval (``low``, ``high``)."""
+
+    taus: np.ndarray
+    fraction: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+
+def profile_ci(scores, taus, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED,
+               confidence: float = 0.95) -> Profile:
+    """:func:`performance_profile` of ``scores`` (runs, tasks) at ``taus`` with its pointwise
+    stratified bootstrap percentile intervals (rliable's ``create_performance_profile``)."""
+    x = _matrix(scores)
+    taus = np.asarray(taus, np.float64)
+    fraction = performance_profile(x, taus)
+    if x.shape[0] == 1:
+        return Profile(taus, fraction, fraction.copy(), fraction.copy())
+    resampled = _stratified(x, n_boot, np.random.default_rng(seed)).reshape(n_boot, -1)
+    stats = (resampled[:, None, :] > taus[None, :, None]).mean(axis=2)  # (n_boot, taus)
+    low, high = _percentiles(stats, confidence)
+    return Profile(taus, fraction, low, high)
 
 
 def summarize(scores, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED) -> dict[str, CI]:
