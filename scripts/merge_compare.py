@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -32,7 +33,9 @@ import numpy as np
 
 from otshare.experiments import aggregate as agg
 from otshare.experiments.report.common import N_BOOT
+from otshare.experiments.report.alone import alone_of, matched_name, qualified, stronger_baseline
 from otshare.experiments.report.compare import pair_of, protection_of
+from otshare.experiments.report.field import improvement_rows
 from otshare.experiments.report.verdicts import MARGIN, MIN_SEEDS
 from otshare.train.progress import short_task
 
@@ -81,21 +84,33 @@ def same_plan(a: dict, b: dict) -> list[str]:
 
 
 def merged_verdicts(aucs: dict[str, np.ndarray], tasks: list[str]) -> dict:
-    """Each arm's mean AUC [CI], every pair's difference and verdict, and the protection table
-    (each rule's per-task AUC minus ``none``'s), from ``aucs``: arm -> (seeds, tasks), the
-    tasks named by ``tasks``; the report's own functions (``pair_of``, ``protection_of``)."""
-    out: dict = {"arms": {}, "pairs": {}, "protection": {}}
+    """Each arm's mean and IQM AUC [CI], every pair's difference, verdict and probability of
+    improvement, every sharing rule against training alone (``none`` and the matched ``none-Mx``
+    among the arms, if any), and the protection table (each rule's per-task AUC minus the
+    stronger baseline's), from ``aucs``: arm -> (seeds, tasks), the tasks named by ``tasks``;
+    the report's own functions (``pair_of``, ``alone_of``, ``qualified``, ``protection_of``)."""
+    out: dict = {"arms": {}, "iqm": {}, "pairs": {}, "improvement": {}, "alone": {},
+                 "protection": {}}
     for name, a in aucs.items():
         out["arms"][name] = agg.bootstrap_ci(a, agg.mean, N_BOOT).__dict__
+        out["iqm"][name] = agg.bootstrap_ci(a, agg.iqm, N_BOOT).__dict__
+    matched = matched_name(list(aucs))
+    sharing = [n for n in aucs if re.split(r"[+@-]", n)[0] != "none"]  # a suffix after - or @
+    alone = {n: alone_of(aucs[n], aucs, matched) for n in sharing} if "none" in aucs else {}
+    out["alone"] = {n: a.as_json() for n, a in alone.items()}
+    out["matched"] = matched
     for x, y in itertools.combinations(aucs, 2):
         d, v = pair_of(aucs[x], aucs[y], x, y)
-        out["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": v}
+        out["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": qualified(v, x, y, alone,
+                                                                             matched)}
+    _, out["improvement"] = improvement_rows(aucs)
     if "none" in aucs:
-        for name, a in aucs.items():
-            if name != "none":
-                full = aucs.get("full") if name != "full" else None
-                out["protection"][name] = protection_of(name, a, aucs["none"], full,
-                                                        tasks).as_json()
+        baseline = stronger_baseline(aucs, matched)
+        out["baseline"] = baseline
+        for name in (n for n in aucs if n not in ("none", matched)):
+            full = aucs.get("full") if name != "full" else None
+            out["protection"][name] = protection_of(name, aucs[name], aucs[baseline], full,
+                                                    tasks).as_json()
     return out
 
 
@@ -142,14 +157,25 @@ def main(argv: list[str] | None = None) -> None:
             aucs[name] = a
     tasks = [short_task(t, True) for t in plans[0]["tasks"]]
     res = merged_verdicts(aucs, tasks)
-    print("| rule | seeds | AUC (mean over tasks) [95% CI] |\n|---|---|---|")
+    print("| rule | seeds | AUC (mean over tasks) [95% CI] | AUC, IQM [95% CI] |\n"
+          "|---|---|---|---|")
     for name, ci in res["arms"].items():
-        print(f"| {name} | {aucs[name].shape[0]} | {_ci(ci)} |")
-    print(f"\n| pair | AUC difference [95% CI] | verdict (margin {MARGIN}) |\n|---|---|---|")
+        print(f"| {name} | {aucs[name].shape[0]} | {_ci(ci)} | {_ci(res['iqm'][name])} |")
+    print(f"\n| pair | AUC difference [95% CI] | verdict (margin {MARGIN}) | P(A > B) [95% CI] "
+          "|\n|---|---|---|---|")
     for pair, v in res["pairs"].items():
-        print(f"| {pair} | {_ci(v['ci'])} | {v['verdict']} |")
+        print(f"| {pair} | {_ci(v['ci'])} | {v['verdict']} | {_ci(res['improvement'][pair])} |")
+    if res["alone"]:
+        matched = res["matched"] or "matched none (not run)"
+        print(f"\n| rule | AUC - none | AUC - {matched} | stronger baseline | verdict |\n"
+              "|---|---|---|---|---|")
+        for name, v in res["alone"].items():
+            vs = "not run" if v["vs_matched"] is None else _ci(v["vs_matched"])
+            print(f"| {name} | {_ci(v['vs_none'])} | {vs} | {v['stronger_baseline']} | "
+                  f"{v['verdict']} |")
     if res["protection"]:
-        print("\n| rule | " + " | ".join(f"{t} - none" for t in tasks)
+        base = res["baseline"]
+        print("\n| rule | " + " | ".join(f"{t} - {base}" for t in tasks)
               + " | protection | shown not hurt | AUC - full's |\n|"
               + "---|" * (len(tasks) + 4))
         for name, v in res["protection"].items():

@@ -1,13 +1,16 @@
-"""Issue 18's moonshot, judged across suites from their merged verdicts (scripts/merge_compare.py).
+"""A moonshot across suites, judged from their merged verdicts (scripts/merge_compare.py).
 
 Each suite is given as ``NAME=merged.json`` (the ``--out`` of merge_compare.py; one plan is
 enough, ``merge_compare.py A/compare.json --out A/merged.json``). For every rule and suite it
-prints whether the rule protects (no task's ``AUC(rule) - AUC(none)`` CI wholly below -0.02, the
-protection table's own verdict) and its mean AUC minus the better of ``none``'s and ``full``'s
-(point estimates, as docs/protection.md states the target). A rule meets the moonshot on a suite
-if it protects there and that gap is at least -0.02; it meets the moonshot if it does so on every
-suite given, misses it if it fails on any, and is open where it was not run on some suite but
-failed nowhere. ``none`` protects by definition (its difference with itself is 0).
+prints the protection table's own verdict (``protects``: every task shown not hurt; ``hurts
+...``; or ``no task shown hurt``), with how many tasks were shown not hurt, and the rule's mean
+AUC minus the best of the baselines' and ``full``'s: ``none``, the matched ``none-Mx`` where the
+suite has it, and ``full`` (point estimates, as docs/protection.md states the target). A rule
+meets the moonshot on a suite if it hurts no task there and that gap is at least -0.02 (the
+target as it was set: "hurts no task", which is weaker than "protects"); it meets the moonshot
+if it does so on every suite given, misses it if it fails on any, and is open where it was not
+run on some suite but failed nowhere. The baselines hurt nothing by definition (their
+difference with themselves is 0).
 
     python scripts/protection_summary.py families=F/merged.json swap=S/merged.json --out s.json
 """
@@ -23,26 +26,31 @@ from otshare.experiments.report.verdicts import MARGIN
 
 
 def suite_cells(merged: dict, margin: float = MARGIN) -> dict[str, dict]:
-    """Per rule of one suite's merged verdicts: ``protects``, ``verdict``, ``shown`` (tasks shown
-    not hurt) and ``tasks``, ``auc``, ``gap`` (AUC minus the better of ``none`` and ``full``) and
-    ``meets`` (protects and ``gap >= -margin``)."""
+    """Per rule of one suite's merged verdicts: ``verdict``, ``protects`` (every task shown not
+    hurt), ``hurts_none`` (no task shown hurt), ``shown`` (tasks shown not hurt) and ``tasks``,
+    ``auc``, ``gap`` (AUC minus the best of ``none``, the matched baseline and ``full``) and
+    ``meets`` (hurts no task and ``gap >= -margin``)."""
+    from otshare.experiments.report.alone import matched_name
+
     arms = {name: ci["estimate"] for name, ci in merged["arms"].items()}
-    baselines = [arms[b] for b in ("none", "full") if b in arms]
     if "none" not in arms:
         raise ValueError("a suite's merged verdicts need a none arm (the protection baseline)")
-    best = max(baselines)
+    matched = merged.get("matched") or matched_name(list(arms))
+    baselines = [b for b in ("none", matched) if b in arms]
+    best = max(arms[b] for b in baselines + (["full"] if "full" in arms else []))
     n_tasks = len(merged["tasks"])
     out = {}
     for name, auc in arms.items():
-        if name == "none":
-            verdict, shown = "protects (baseline)", n_tasks
+        if name in baselines:
+            verdict, shown = "baseline", n_tasks
         else:
             p = merged["protection"][name]
             verdict, shown = p["verdict"], p["tasks_shown_not_hurt"]
-        protects = verdict.startswith("protects")
+        hurts_none = not verdict.startswith("hurts")
         gap = auc - best
-        out[name] = {"protects": protects, "verdict": verdict, "shown": shown, "tasks": n_tasks,
-                     "auc": auc, "gap": gap, "meets": protects and gap >= -margin}
+        out[name] = {"verdict": verdict, "protects": verdict.startswith("protects"),
+                     "hurts_none": hurts_none, "shown": shown, "tasks": n_tasks, "auc": auc,
+                     "gap": gap, "meets": hurts_none and gap >= -margin}
     return out
 
 
@@ -68,8 +76,8 @@ def _cell(c: dict | None) -> str:
     if c is None:
         return "not run"
     mark = "yes" if c["meets"] else "no"
-    protects = "protects" if c["protects"] else c["verdict"]
-    return f"{protects} ({c['shown']}/{c['tasks']}), {c['gap']:+.3f}: {mark}"
+    verdict = c["verdict"].split(" (")[0]  # "no task shown hurt (k of n ...)": k/n follows
+    return f"{verdict} ({c['shown']}/{c['tasks']}), {c['gap']:+.3f}: {mark}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,8 +98,9 @@ def main(argv: list[str] | None = None) -> int:
                      "make it with `python scripts/merge_compare.py A/compare.json --out ...`")
     verdicts = moonshot(cells)
     suites = list(cells)
-    print("Each cell: protection (tasks shown not hurt), mean AUC minus the better of none and "
-          f"full, and whether the rule meets the moonshot there (protects, gap >= -{MARGIN}).\n")
+    print("Each cell: the protection verdict (tasks shown not hurt of all), mean AUC minus the "
+          "best of none, the matched none-Mx and full, and whether the rule meets the moonshot "
+          f"there (hurts no task, gap >= -{MARGIN}).\n")
     print("| rule | " + " | ".join(suites) + " | moonshot |\n|" + "---|" * (len(suites) + 2))
     for rule, verdict in verdicts.items():
         print(f"| {rule} | " + " | ".join(_cell(cells[s].get(rule)) for s in suites)

@@ -26,7 +26,7 @@ def _error(capsys, argv) -> str:
     (["train", *ROOMS, "--learner", "minigrid-nstep", "--total-steps", "4000"],
      "no update would happen: sac's learning_starts (5000 random steps first, then"),
     (["train", "--groups", "0+"], "has an empty entry"),
-    (["train", *ROOMS, "OTShare/Room-Left-v0", "--learner", "minigrid-dqn", "--total-steps",
+    (["train", *ROOMS, "OTShare/EmptyRoom-TopLeft-v0", "--learner", "minigrid-dqn", "--total-steps",
       "100000"], "total_steps // tasks (33333) must be a multiple of dqn's num_envs (8)"),
     (["train", "--dqn.num-envs", "4", "--algo", "dqn", "--eval-every", "1001"],
      "eval_every (1001) must be a multiple of dqn's num_envs (4)"),
@@ -53,12 +53,11 @@ def test_a_learner_that_trains_alone_defaults_to_no_sharing(capsys, tmp_path):
 def test_odd_settings_warn_on_stderr(capsys, tmp_path):
     saved = tmp_path / "c.json"
     assert main(["train", "--tasks", "OTShare/Room-Left-v0", "OTShare/Room-Left-v0",
-                 "--save-config", str(saved)]) == 0
+                 "--save-config", str(saved)]) == 2
     err = capsys.readouterr().err
-    assert err == ("otshare: warning: task 'OTShare/Room-Left-v0' is given more than once: its "
-                   "agents train side by side on the same task (and share with each other)\n")
+    assert err.startswith("otshare: error: task 'OTShare/Room-Left-v0' is listed more than once")
     assert main(["train", "--tasks", "OTShare/Room-Left-v0", "--save-config", str(saved)]) == 0
-    assert "one task and rule 'ot': there is no other task" in capsys.readouterr().err
+    assert "one task and rule 'full': there is no other task" in capsys.readouterr().err
     assert main(["train", "--sac.batch-size", "5000", "--sac.buffer-size", "500",
                  "--save-config", str(saved)]) == 0
     assert "otshare: warning: sac's batch_size (5000) is larger than its buffer_size (500)" in (

@@ -60,7 +60,8 @@ def test_one_budget_and_no_constant_columns(finished_run):
 @pytest.mark.slow
 def test_success_is_not_reported_for_a_task_without_a_goal(tmp_path, otshare, read_rows):
     out = tmp_path / "cartpole"
-    proc = otshare("train", "--tasks", "CartPole-v1", "CartPole-v1", "--total-steps", "200",
+    proc = otshare("train", "--tasks", "CartPole-v1", "CartPole-v1:max_episode_steps=500",
+                   "--total-steps", "200",
                    "--eval-every", "50", "--eval-episodes", "2", "--sac.learning-starts", "20",
                    "--sac.batch-size", "16", "--out", str(out), "--quiet")
     assert proc.returncode == 0, proc.stderr
@@ -208,10 +209,39 @@ def test_the_command_line_starts_without_the_heavy_libraries(otshare):
     assert out.stdout.strip() == "[]"
 
 
+def test_the_main_job_writes_into_the_checkout_whatever_the_current_folder(tmp_path):
+    """scripts/run.sh without arguments runs the main job into runs/compare-rooms of the
+    checkout the script is in, also when started from another folder (a relative --out used to
+    retrain everything there). Checked on a copy of the script in a stand-in checkout whose
+    otshare only prints what it was asked to do."""
+    fake = tmp_path / "checkout"
+    (fake / "scripts").mkdir(parents=True)
+    (fake / ".venv" / "bin").mkdir(parents=True)
+    shutil.copy(ROOT / "scripts" / "run.sh", fake / "scripts" / "run.sh")
+    (fake / "scripts" / "ensure_env.sh").write_text("exit 0\n")
+    stub = fake / ".venv" / "bin" / "otshare"
+    stub.write_text('#!/usr/bin/env bash\necho "$PWD"\necho "$@"\n')
+    stub.chmod(0o755)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "OTSHARE_MAIN_OUT"}
+    proc = subprocess.run(["bash", str(fake / "scripts" / "run.sh")], cwd=elsewhere, env=env,
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    cwd, args = proc.stdout.splitlines()
+    assert Path(cwd).resolve() == fake.resolve()
+    assert args.startswith("compare --suite rooms") and args.endswith("--out runs/compare-rooms")
+    proc = subprocess.run(["bash", str(fake / "scripts" / "run.sh"), "toy"], cwd=elsewhere,
+                          env=env, capture_output=True, text=True, check=False)
+    assert proc.stdout.splitlines() == [str(elsewhere), "toy"]  # other commands: as given
+
+
 @pytest.mark.slow
 def test_readme_main_command_in_a_fresh_folder(tmp_path):
-    # the README's main command, as a new user runs it, from a folder of their own
-    env = dict(os.environ)
+    # the README's main command, as a new user runs it, from a folder of their own; its output
+    # folder set to one of the test's (OTSHARE_MAIN_OUT), not the checkout's runs/compare-rooms
+    root = tmp_path / "runs" / "compare-rooms"
+    env = dict(os.environ, OTSHARE_MAIN_OUT=str(root))
     # in its own process group, so that a timeout stops the comparison's workers too (killing
     # only bash left them training, orphaned, for the rest of the test session)
     proc = subprocess.Popen(["bash", str(ROOT / "scripts" / "run.sh")], cwd=tmp_path,
@@ -224,13 +254,12 @@ def test_readme_main_command_in_a_fresh_folder(tmp_path):
         proc.communicate()
         pytest.fail("the main command took more than 900 s")
     assert proc.returncode == 0, err[-3000:]
-    for rule in ("none", "full", "ot"):
+    for rule in ("none", "none-2x", "full", "ot"):
         assert any(line.split("│")[1].strip() == rule for line in out.splitlines()
                    if line.count("│") >= 4), out
     assert "AUC (whole run)" in out and "[" in out  # CIs
-    root = tmp_path / "runs" / "compare-rooms"
-    assert f"report: {Path('runs/compare-rooms/compare.md')}" in out
+    assert f"report: {root / 'compare.md'}" in " ".join(out.split())
     assert (root / "compare.md").is_file() and (root / "figures" / "learning_curves.png").is_file()
     plan = json.loads((root / "compare.json").read_text())
-    assert plan["arms"] == ["none", "full", "ot"] and plan["seeds"] == [0, 1, 2]
+    assert plan["arms"] == ["none", "none-2x", "full", "ot"] and plan["seeds"] == [0, 1, 2]
     assert all(o["status"] == "done" for o in plan["outcomes"])

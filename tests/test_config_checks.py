@@ -48,7 +48,7 @@ def test_a_batch_larger_than_the_buffer_warns():
 @pytest.mark.parametrize("groups", [("0+",), ("+1",), ("0++1",)])
 def test_a_group_with_an_empty_entry_is_an_error(groups):
     with pytest.raises(ValueError, match="has an empty entry"):
-        TrainConfig(tasks=ROOMS + ("OTShare/Room-Left-v0",), groups=groups)
+        TrainConfig(tasks=ROOMS + ("OTShare/EmptyRoom-TopLeft-v0",), groups=groups)
 
 
 def test_odd_but_legitimate_settings_warn():
@@ -57,6 +57,23 @@ def test_odd_but_legitimate_settings_warn():
     assert one.warnings() == ["one task and rule 'ot': there is no other task to share with, "
                               "so the run trains alone (as --sharing none)"]
     assert TrainConfig(tasks=ROOMS[:1], sharing="none", total_steps=1000).warnings() == []
-    twice = dataclasses.replace(TrainConfig(tasks=ROOMS), tasks=ROOMS + ROOMS[:1])
-    assert twice.warnings() == [f"task {ROOMS[0]!r} is given more than once: its agents train "
-                                "side by side on the same task (and share with each other)"]
+
+
+def test_a_task_listed_twice_is_refused():
+    """Every record file and report keys a task by its label, so two agents of one label would
+    mix their rows (the summary, the report's table and figure): the run is refused."""
+    with pytest.raises(ValueError, match="'OTShare/Room-Left-v0' is listed more than once"):
+        dataclasses.replace(TrainConfig(tasks=ROOMS), tasks=ROOMS + ROOMS[:1])
+    kept = TrainConfig(tasks=("CartPole-v1", "CartPole-v1:max_episode_steps=500"))
+    assert len(set(s.label for s in kept.task_specs)) == 2
+
+
+def test_relabel_needs_one_step_targets_of_the_runs_own_learner():
+    """The check reads the learner's own n_step: DQN's 3-step rows cannot be relabelled either
+    (a check of SAC's n_step alone let them through)."""
+    from otshare.agents.config import DQNConfig
+
+    with pytest.raises(ValueError, match=r"relabel needs one-step targets \(--dqn.n-step 1\)"):
+        TrainConfig(tasks=ROOMS, algo="dqn", share_reward="relabel", dqn=DQNConfig(n_step=3))
+    TrainConfig(tasks=ROOMS, algo="dqn", share_reward="relabel", dqn=DQNConfig(n_step=1))
+    TrainConfig(tasks=ROOMS, algo="dqn", share_reward="source", sac=SACConfig(n_step=3))

@@ -127,3 +127,27 @@ def test_a_suffix_per_later_plan_renames_only_that_plans_arms(tmp_path, write_ru
     assert set(merged["arms"]) == {"none", "full", "full@8"}
     assert merged["arms"]["full@8"]["estimate"] == pytest.approx(
         np.mean([np.mean(x) for x in CDS]))
+
+
+def test_a_matched_baseline_run_apart_judges_the_sharing_rules(tmp_path, write_run):
+    """none at twice the updates, run into its own folder (as --rules none --sac.gradient-steps
+    2) and renamed none-2x: the merge judges full against it as the report does, and takes the
+    protection table against the stronger of the two baselines."""
+    a = _compare_dir(tmp_path, write_run, "first", {"none": NONE, "full": CDS})
+    stronger = [(x + 0.3, y + 0.3) for x, y in NONE]  # the extra updates help more than full
+    b = _compare_dir(tmp_path, write_run, "matched", {"none": stronger})
+    for path, steps in ((a, 1), (b, 2)):
+        plan = json.loads(path.read_text())
+        plan["base"]["sac"] = {"gradient_steps": steps}
+        path.write_text(json.dumps(plan))
+    out = tmp_path / "merged.json"
+    merge.main([str(a), str(b), "--allow", "base.sac.gradient_steps", "--suffix=-2x", "--out",
+                str(out)])
+    merged = json.loads(out.read_text())
+    assert merged["matched"] == "none-2x" and merged["baseline"] == "none-2x"
+    assert merged["alone"]["full"]["verdict"] == "behind training alone"
+    assert set(merged["protection"]) == {"full"}  # the baselines are not rows
+    assert merged["protection"]["full"]["per_task"][0]["estimate"] == pytest.approx(
+        np.mean([c[0] - s[0] for c, s in zip(CDS, stronger)]))
+    assert merged["improvement"]["none - full"]["estimate"] == pytest.approx(
+        merge.agg.probability_of_improvement(np.array(NONE), np.array(CDS)))

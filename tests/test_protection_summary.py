@@ -1,4 +1,4 @@
-"""scripts/protection_summary.py: issue 18's moonshot across suites, from merged verdicts."""
+"""scripts/protection_summary.py: a moonshot across suites, from merged verdicts."""
 
 import importlib.util
 import json
@@ -21,14 +21,28 @@ def _merged(aucs: dict[str, float], verdicts: dict[str, str], tasks=("a", "b")) 
                            for k, v in verdicts.items()}}
 
 
-def test_a_rule_meets_the_moonshot_only_if_it_protects_and_is_near_the_better_baseline():
+def test_a_rule_meets_the_moonshot_only_if_it_hurts_no_task_and_is_near_the_best_baseline():
     cells = summary.suite_cells(_merged(
-        {"none": 0.70, "full": 0.80, "near": 0.785, "far": 0.775, "hurting": 0.90},
-        {"full": "protects", "near": "protects", "far": "protects", "hurting": "hurts a"}))
+        {"none": 0.70, "full": 0.80, "near": 0.785, "far": 0.775, "hurting": 0.90,
+         "unshown": 0.80},
+        {"full": "protects", "near": "protects", "far": "protects", "hurting": "hurts a",
+         "unshown": "no task shown hurt (1 of 2 shown not hurt)"}))
     assert cells["near"]["meets"] and abs(cells["near"]["gap"] + 0.015) < 1e-12
     assert not cells["far"]["meets"]  # protects, but 0.025 behind full
-    assert not cells["hurting"]["meets"] and not cells["hurting"]["protects"]
+    assert not cells["hurting"]["meets"] and not cells["hurting"]["hurts_none"]
     assert cells["full"]["meets"] and not cells["none"]["meets"]  # none 0.10 behind full
+    # no task shown hurt meets the target as it was set, but it is not protection
+    assert cells["unshown"]["meets"] and not cells["unshown"]["protects"]
+
+
+def test_the_matched_baseline_is_a_baseline_and_can_be_the_best():
+    merged = _merged({"none": 0.70, "none-2x": 0.85, "full": 0.80, "ot": 0.81},
+                     {"full": "protects", "ot": "protects"})
+    merged["matched"] = "none-2x"
+    cells = summary.suite_cells(merged)
+    assert cells["none-2x"]["verdict"] == "baseline" and cells["none-2x"]["meets"]
+    assert not cells["full"]["meets"]  # 0.05 behind as many own-data updates
+    assert abs(cells["ot"]["gap"] + 0.04) < 1e-12
 
 
 def test_the_better_baseline_can_be_none():

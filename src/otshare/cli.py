@@ -1,9 +1,20 @@
 """The ``otshare`` command line.
 
-Sub-commands are plain functions whose docstrings are their ``--help`` (parsed by tyro). A user
-mistake in a value (raised as ``ValueError`` by the library) ends in a one-line ``otshare: error:``
-message and exit status 2; parse errors (unknown option, wrong type) are tyro's own message, also
-exit status 2; neither prints a traceback.
+Sub-commands are plain functions whose docstrings are their ``--help`` (parsed by tyro). How a
+command ends:
+
+* a user mistake ends in one line, ``otshare: error: ...``, and exit status 2: a ``ValueError``
+  that otshare raises itself (its checks name the value and the fix), an ``OSError`` (a missing,
+  unreadable or damaged file; a folder that cannot be written), a JAX platform that cannot
+  start (:func:`otshare.train.platform.check_platform`); parse errors (unknown option, wrong type) are tyro's own message, also exit status 2;
+* runs of a comparison that failed: the report of the others, then one line naming the failed
+  runs and their logs, exit status 1;
+* anything else is a bug, not a mistake in the command, whatever its type (a ``ValueError``
+  raised inside NumPy or JAX among them): its traceback, a line saying so, exit status 1;
+* Ctrl-C (or SIGTERM): what is kept and how to continue, exit status 130.
+
+``--debug`` (anywhere on the command line) or ``OTSHARE_DEBUG=1`` shows the traceback of every
+error, user mistakes included.
 """
 
 from __future__ import annotations
@@ -134,9 +145,15 @@ def run_train(args: Train, default: TrainConfig) -> None:
     out = args.out or _default_run_dir(args.config)
     _INTERRUPTED_HINT[:] = [f"the last checkpoint is kept; continue with: otshare train "
                             f"--resume {out}"]
-    train(args.config, out, progress=not args.quiet)
+    train(args.config, out, progress=not args.quiet, notes=_notes(args.quiet))
     if not args.quiet:
         print(f"run finished: {out}")
+
+
+def _notes(quiet: bool) -> tuple[str, ...]:
+    """:data:`_DEFAULT_NOTE` (the learner and rule chosen for a run that named none), printed
+    by the run once its checks have passed; nothing with ``--quiet``."""
+    return () if quiet else tuple(_DEFAULT_NOTE)
 
 
 def _warn(lines: list[str]) -> None:
@@ -291,7 +308,9 @@ class Compare:
     suite: Optional[str] = None
     """Built-in suite: mt3, mt5 (MOORE's MiniGrid suites), families (known groups), conflict (same observations, different rewards), rooms (small, quick), swap, sizes and traps (held out for judging rules, docs/protection.md)."""
     rules: str = "none,full,ot"
-    """Comma-separated rules (none, full, ot, cds, oracle, align), each optionally RULE+LABEL (e.g. ot+relabel)."""
+    """Comma-separated rules (none, full, ot, cds, oracle, align), each optionally RULE+LABEL (e.g. ot+relabel); none-Mx is none with M times the own-data updates."""
+    matched: bool = True
+    """With none and a sharing rule, also run the matched baseline none-Mx: none with as many own-data updates per round as a sharing round makes (none-2x with one partner per round); every 'sharing helps' is judged against it too (docs/compare.md)."""
     share_rewards: str = "source"
     """Comma-separated reward labels (source, zero, relabel) crossed with the rules given without one."""
     seeds: int = 3
@@ -313,7 +332,7 @@ class Compare:
 
 
 def run_compare(args: Compare, default: TrainConfig) -> None:
-    from otshare.experiments.compare import compare
+    from otshare.experiments.compare import RunsFailed, compare
     from otshare.experiments.comparison import parse_arms, quick_config
 
     arms = parse_arms(args.rules, args.share_rewards)
@@ -327,9 +346,14 @@ def run_compare(args: Compare, default: TrainConfig) -> None:
     name = args.suite or "tasks"
     out = args.out or Path("runs") / f"compare-{name}-{time.strftime('%Y%m%d-%H%M%S')}"
     _INTERRUPTED_HINT[:] = [f"finished runs are kept; continue with the same command and --out {out}"]
-    report = compare(config, arms, range(seeds), out, suite=args.suite, quick=args.quick,
-                     backend=args.backend, workers=args.workers, address=args.address,
-                     progress=not args.quiet)
+    try:
+        report = compare(config, arms, range(seeds), out, suite=args.suite, quick=args.quick,
+                         backend=args.backend, workers=args.workers, address=args.address,
+                         progress=not args.quiet, matched=args.matched,
+                         notes=_notes(args.quiet))
+    except RunsFailed as failed:
+        _print_compare(failed.report)
+        raise
     _print_compare(report)
 
 
@@ -372,6 +396,10 @@ def _print_compare(report: Path) -> None:
         console.print("verdicts (AUC, 95% CI): " + "; ".join(missing), highlight=False)
     if decided:
         console.print("verdicts (AUC, 95% CI): " + "; ".join(decided), highlight=False)
+    alone = plan.get("results", {}).get("alone", {})
+    if alone:
+        console.print("against training alone: " + "; ".join(
+            f"{name}: {a['verdict']}" for name, a in alone.items()), highlight=False)
     figures = report.parent / "figures"
     console.print(f"report: {report}", highlight=False, soft_wrap=True)
     console.print("figures: " + ", ".join(str(p) for p in sorted(figures.glob("*.png"))),
@@ -394,10 +422,53 @@ def _command(argv: list[str]) -> str | None:
     return next((a for a in argv if a in ("train", "compare")), None)
 
 
+_DEFAULT_NOTE: list[str] = []
+"""The lines a run that named no learner (or, ``train``, no rule) starts with: set by
+:func:`_train_default`, printed once the run's checks have passed, before its own first line."""
+
+
+def _tasks_in(argv: list[str]) -> list[str]:
+    """The values of the last ``--tasks`` in ``argv`` (the words after it up to the next flag;
+    the last one wins, as in the parser)."""
+    if "--tasks" not in argv:
+        return []
+    rest = argv[len(argv) - argv[::-1].index("--tasks"):]
+    end = next((k for k, a in enumerate(rest) if a.startswith("--")), len(rest))
+    return rest[:end]
+
+
+def _recommended(argv: list[str], default: TrainConfig, command: str,
+                 recommend_learner: bool) -> TrainConfig:
+    """``default`` with the learner setting the project recommends for the tasks of ``argv``
+    (:func:`otshare.agents.settings.recommended_learner`) and, for ``train`` without
+    ``--sharing``, the recommended rule (:data:`otshare.sharing.RECOMMENDED`); the line saying
+    which and why goes to :data:`_DEFAULT_NOTE`."""
+    import dataclasses as dc
+
+    from otshare.agents.settings import learner_setting, recommended_learner
+    from otshare.sharing import RECOMMENDED
+
+    notes = []
+    if recommend_learner:
+        name, why = recommended_learner(_tasks_in(argv) or default.tasks)
+        default = learner_setting(name).apply(default)
+        notes.append(f"no --learner given: {name}, {why} (--learner NAME chooses another; "
+                     "--learner thesis is Table 4.5's SAC)")
+    if (command == "train" and _prescan(argv, "--sharing") is None
+            and LEARNERS[default.algo].shares):
+        default = dc.replace(default, sharing=RECOMMENDED)
+        notes.append(f"no --sharing given: {RECOMMENDED}, the rule the project's comparisons "
+                     "recommend (--sharing ot is the thesis's)")
+    _DEFAULT_NOTE[:] = [f"otshare: {note}" for note in notes]
+    return default
+
+
 def _train_default(argv: list[str]) -> TrainConfig:
     """Defaults of the train flags: the --config-file, else the --preset (train) or --suite
-    (compare), else TrainConfig(); then --learner's setting (a learner and its defaults).
-    Named ones come from :mod:`otshare.experiments.registry`."""
+    (compare), else TrainConfig(); then --learner's setting (a learner and its defaults); where
+    neither a file, a preset nor a suite gives them, the recommended learner for the tasks (if
+    no --learner or --algo names one) and, for ``train``, the recommended rule
+    (:func:`_recommended`). Named ones come from :mod:`otshare.experiments.registry`."""
     import dataclasses as dc
 
     from otshare.config import load_config
@@ -433,6 +504,8 @@ def _train_default(argv: list[str]) -> TrainConfig:
     algo = _prescan(argv, "--algo")
     if algo in LEARNERS and not LEARNERS[algo].shares and _prescan(argv, "--sharing") is None:
         default = dc.replace(default, algo=algo, sharing="none")  # it trains each task alone
+    if not (config_file or (preset and command == "train") or suite):
+        default = _recommended(argv, default, command, recommend_learner=not (learner or algo))
     return default
 
 
@@ -447,47 +520,89 @@ WITH_DEFAULT = {Train: run_train, Compare: run_compare}  # runners that take the
 SINGLE_THREAD_XLA = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
+DEBUG_FLAG = "--debug"
+DEBUG_ENV = "OTSHARE_DEBUG"
+
+
+def raised_by_otshare(err: BaseException) -> bool:
+    """Whether otshare's own code raised ``err`` (the innermost frame of its traceback is in
+    the package): a check that names a user's mistake, not an error from inside a library."""
+    tb = err.__traceback__
+    if tb is None:
+        return False
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    package = Path(__file__).resolve().parent
+    return Path(tb.tb_frame.f_code.co_filename).resolve().is_relative_to(package)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``otshare`` console script."""
+    """The command line's work (:func:`otshare.entry.main` is the console script, which
+    imports this module)."""
     import os
 
+    from otshare.interrupt import install
+
+    install()
     os.environ.setdefault("XLA_FLAGS", SINGLE_THREAD_XLA)  # read when the XLA backend starts
     argv = list(sys.argv[1:] if argv is None else argv)
+    debug = DEBUG_FLAG in argv or os.environ.get(DEBUG_ENV, "") not in ("", "0")
+    argv = [a for a in argv if a != DEBUG_FLAG]
     if argv[:1] in (["--version"], ["-V"]):
         print(f"otshare {__version__}")
         return 0
     try:
-        default = _train_default(argv)
-        commands = Union[
-            Annotated[Toy, tyro.conf.subcommand("toy")],
-            Annotated[Train, tyro.conf.subcommand("train", default=Train(config=default))],
-            Annotated[Compare, tyro.conf.subcommand(
-                "compare", default=Compare(config=_as(CompareRunConfig, default)))],
-            Annotated[ShowTask, tyro.conf.subcommand("show-task")],
-            Annotated[Evaluate, tyro.conf.subcommand("evaluate")],
-            Annotated[Reproduce, tyro.conf.subcommand("reproduce")],
-            Annotated[Report, tyro.conf.subcommand("report")],
-        ]
-        with checks.deferred():  # a bad nested value: our one-line error, not tyro's box
-            args = tyro.cli(
-                commands,
-                prog="otshare",
-                description=f"otshare {__version__}: multi-task RL with experience sharing "
-                "weighted by optimal-transport distances.",
-                args=argv,
-            )
-        args = checks.checked(args)
-        if type(args) in WITH_DEFAULT:
-            WITH_DEFAULT[type(args)](args, default)
-        else:
-            RUNNERS[type(args)](args)
-    except (ValueError, OSError) as err:  # user mistakes: a bad value, a missing or bad file
-        print(f"otshare: error: {err}", file=sys.stderr)
-        return 2
+        return _main(argv)
     except KeyboardInterrupt:
         hint = f"; {_INTERRUPTED_HINT[0]}" if _INTERRUPTED_HINT else ""
         print(f"otshare: interrupted{hint}", file=sys.stderr)
         return 130
+    except Exception as err:  # noqa: BLE001 - sorted into a user's mistake or a bug
+        from otshare.experiments.compare import RunsFailed
+
+        if debug:
+            raise
+        if isinstance(err, RunsFailed):
+            print(f"otshare: error: {err}", file=sys.stderr)
+            return 1
+        if isinstance(err, OSError) or (isinstance(err, ValueError) and raised_by_otshare(err)):
+            print(f"otshare: error: {err}", file=sys.stderr)
+            return 2
+        import traceback
+
+        traceback.print_exc()
+        print(f"otshare: internal error ({type(err).__name__}): this is a bug in otshare, not a "
+              "mistake in the command; please report it with the traceback above",
+              file=sys.stderr)
+        return 1
+
+
+def _main(argv: list[str]) -> int:
+    """Parse ``argv`` and run the sub-command (errors go to :func:`main`)."""
+    default = _train_default(argv)
+    commands = Union[
+        Annotated[Toy, tyro.conf.subcommand("toy")],
+        Annotated[Train, tyro.conf.subcommand("train", default=Train(config=default))],
+        Annotated[Compare, tyro.conf.subcommand(
+            "compare", default=Compare(config=_as(CompareRunConfig, default)))],
+        Annotated[ShowTask, tyro.conf.subcommand("show-task")],
+        Annotated[Evaluate, tyro.conf.subcommand("evaluate")],
+        Annotated[Reproduce, tyro.conf.subcommand("reproduce")],
+        Annotated[Report, tyro.conf.subcommand("report")],
+    ]
+    with checks.deferred():  # a bad nested value: our one-line error, not tyro's box
+        args = tyro.cli(
+            commands,
+            prog="otshare",
+            description=f"otshare {__version__}: multi-task RL with experience sharing "
+            "weighted by optimal-transport distances.",
+            args=argv,
+        )
+    args = checks.checked(args)
+    if type(args) in WITH_DEFAULT:
+        WITH_DEFAULT[type(args)](args, default)
+    else:
+        RUNNERS[type(args)](args)
     return 0
 
 

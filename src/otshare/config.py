@@ -143,6 +143,8 @@ class TrainConfig:
     """Also write every metrics row as TensorBoard scalars into RUN/tensorboard (pip install 'otshare[tensorboard]')."""
     share_with: Literal["random", "all"] = "random"
     """Other task j of each share update: random (one other task, uniform, each update) or all (every other task, one share update each)."""
+    share_update: Literal["separate", "mixed"] = "separate"
+    """How a receiver learns from the shared batches: separate (Algorithm 6: its update on its own batch, then one update per shared batch with the rule's weights) or mixed (one update on one batch of batch_size rows, its own and an equal part of each shared batch's, the shared rows weighted by the rule, as CDS and UDS mix shared data into the batch: as many updates and rows as none makes)."""
     ot: OTConfig = OTConfig()
     """Options of the ot rule."""
     cds: CDSConfig = CDSConfig()
@@ -163,6 +165,14 @@ class TrainConfig:
             raise ValueError("tasks is empty: give at least one task id with --tasks")
         for t in self.tasks:
             parse_task(t)
+        twice = sorted({t for t in self.tasks if self.tasks.count(t) > 1})
+        if twice:
+            env_id = parse_task(twice[0]).env_id
+            raise ValueError(
+                f"task {twice[0]!r} is listed more than once: the record files and reports tell "
+                "tasks apart by how they are written, so two agents' rows would mix; list each "
+                "task once (for two agents on one task, write the second with an argument that "
+                f"leaves it unchanged, e.g. {env_id}:max_episode_steps=N with its own horizon N)")
         if self.sharing not in RULES:
             raise ValueError(f"sharing must be one of {', '.join(RULES)}; got {self.sharing!r}")
         if self.algo not in LEARNERS:
@@ -178,16 +188,18 @@ class TrainConfig:
             raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
         if self.share_with not in ("random", "all"):
             raise ValueError(f"share_with must be random or all; got {self.share_with!r}")
+        if self.share_update not in ("separate", "mixed"):
+            raise ValueError(f"share_update must be separate or mixed; got {self.share_update!r}")
         if self.share_reward not in REWARD_LABELS:
             raise ValueError(
                 f"share_reward must be one of {', '.join(REWARD_LABELS)}; got {self.share_reward!r}")
         parse_groups(self.groups, self.tasks)  # raises on a bad group
-        if self.share_reward == "relabel" and self.sac.n_step > 1:
-            raise ValueError(
-                "share_reward=relabel needs one-step targets (--sac.n-step 1): an n-step return "
-                "stored for the source task cannot be relabelled step by step")
         learner = LEARNERS[self.algo]
         hp = learner.hyper(self)
+        if self.share_reward == "relabel" and learner.shares and hp.n_step > 1:
+            raise ValueError(
+                f"share_reward=relabel needs one-step targets (--{self.algo}.n-step 1): an "
+                "n-step return stored for the source task cannot be relabelled step by step")
         if not learner.shares and self.sharing != "none":
             raise ValueError(
                 f"{self.algo} trains each task alone and shares nothing: give --sharing none "
@@ -208,6 +220,12 @@ class TrainConfig:
                         f"{name} ({steps}) must be a multiple of {self.algo}'s num_envs "
                         f"({hp.num_envs}): each round steps every env of each task once; "
                         f"change --total-steps, --eval-every or --{self.algo}.num-envs")
+        if (learner.shares and self.share_update == "mixed"
+                and hp.batch_size < 1 + self.partners):
+            raise ValueError(
+                f"share_update=mixed splits each batch between the receiver and its "
+                f"{self.partners} partner(s): {self.algo}'s batch_size ({hp.batch_size}) must be "
+                f"at least {1 + self.partners}; raise --{self.algo}.batch-size")
         if self.sharing == "oracle" and not self.groups:
             raise ValueError(
                 "the oracle rule needs declared groups: give --groups (e.g. --groups 0+1 2+3) "
@@ -226,10 +244,6 @@ class TrainConfig:
                        f"buffer_size ({hp.buffer_size}): every batch repeats the buffer's "
                        f"transitions, at the cost of a full batch; lower --{self.algo}.batch-size "
                        f"or raise --{self.algo}.buffer-size")
-        twice = sorted({t for t in self.tasks if self.tasks.count(t) > 1})
-        if twice:
-            out.append(f"task {twice[0]!r} is given more than once: its agents train side by side "
-                       "on the same task (and share with each other)")
         return out
 
     @property
@@ -245,6 +259,20 @@ class TrainConfig:
     def agent_steps(self) -> int:
         """Environment steps of each agent (round-robin split of ``total_steps``)."""
         return self.total_steps // len(self.tasks)
+
+    @property
+    def partners(self) -> int:
+        """Shared batches each receiver learns from in one update round: one with
+        ``share_with="random"``, every other task's with ``"all"`` (none with one task)."""
+        n = len(self.tasks)
+        return 0 if n < 2 else (1 if self.share_with == "random" else n - 1)
+
+    @property
+    def sharing_updates(self) -> int:
+        """Updates of each agent in one update round of a sharing rule: ``1 + partners`` with
+        ``share_update="separate"`` (its own batch, then each shared batch), 1 with ``"mixed"``;
+        ``none`` makes one."""
+        return 1 + self.partners if self.share_update == "separate" else 1
 
     @property
     def num_envs(self) -> int:

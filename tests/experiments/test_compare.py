@@ -33,7 +33,8 @@ def test_compare_writes_report_json_and_figures(tiny_compare):
     out, proc = tiny_compare
     assert f"report: {out / 'compare.md'}" in proc.stdout
     plan = json.loads((out / "compare.json").read_text())
-    assert plan["arms"] == ["none", "ot", "oracle", "cds"] and plan["seeds"] == [0, 1]
+    # the matched baseline none-2x beside none: as many own-data updates as a sharing round
+    assert plan["arms"] == ["none", "none-2x", "ot", "oracle", "cds"] and plan["seeds"] == [0, 1]
     assert plan["command"][:2] == ["otshare", "compare"]  # no folder of this machine
     assert sorted(p.name for p in (out / "runs").iterdir()) == sorted(
         f"{a}-s{s}" for a in plan["arms"] for s in (0, 1))
@@ -45,13 +46,16 @@ def test_compare_writes_report_json_and_figures(tiny_compare):
     assert str(out) not in json.dumps(plan["outcomes"])
     text = (out / "compare.md").read_text()
     assert text.startswith("# otshare compare: 2 tasks")
-    for rule in ("none", "ot", "oracle", "cds"):
+    for rule in ("none", "none-2x", "ot", "oracle", "cds"):
         assert f"| {rule} | 2 |" in text
     assert "| none - ot |" in text and "rank correlation with the groups" in text
     for fig in ("learning_curves.png", "weights.png"):
         assert (out / "figures" / fig).stat().st_size > 5000
     res = plan["results"]
-    assert set(res["arms"]) == {"none", "ot", "oracle", "cds"}
+    assert set(res["arms"]) == {"none", "none-2x", "ot", "oracle", "cds"}
+    runs = {p.name: json.loads((p / "config.json").read_text()) for p in (out / "runs").iterdir()}
+    assert runs["none-2x-s0"]["sharing"] == "none"
+    assert runs["none-2x-s0"]["sac"]["gradient_steps"] == 2 * runs["none-s0"]["sac"]["gradient_steps"]
     # the oracle shares fully within the one declared group
     assert np.nanmean(np.array(res["weights"]["oracle"]["matrix"], float)) == 1.0
 
@@ -78,7 +82,7 @@ def test_compare_again_skips_finished_runs(tiny_compare, otshare):
     proc = otshare("compare", *TINY, "--groups", "0+1", "--rules", "none,ot", "--seeds", "2",
                    "--out", str(out), "--workers", "2")
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert proc.stderr.count("skipped") == 4
+    assert proc.stderr.count("skipped") == 6  # none, none-2x and ot, 2 seeds each
 
 
 @pytest.mark.parametrize("args, message", [
@@ -87,7 +91,8 @@ def test_compare_again_skips_finished_runs(tiny_compare, otshare):
     (["--groups", "0+OTShare/Nope-v0"], "which is not in --tasks"),
     (["--rules", "oracle"], "oracle rule needs declared groups"),
     (["--rules", "full+relabel", "--tasks", "MiniGrid-Empty-5x5-v0",
-      "MiniGrid-Empty-Random-5x5-v0"], "'MiniGrid-Empty-5x5-v0' has no reward function"),
+      "MiniGrid-Empty-Random-5x5-v0", "--learner", "thesis"],
+     "'MiniGrid-Empty-5x5-v0' has no reward function"),
     (["--suite", "nope"], "unknown suite 'nope'"),
     (["--sharing", "ot"], "use --rules"),
     (["--sharing=ot"], "compare sets --sharing per run"),  # the = form too

@@ -74,7 +74,8 @@ def test_per_task_auc_interval_is_over_the_seeds_of_that_task(tmp_path, write_ru
 LEVELS = {"none": (0.5, 0.5), "full": (0.6, 0.3), "ot": (0.55, 0.5), "cds": (0.5, 0.45)}
 """Each arm's evaluation return per task (every evaluation; seed s adds NOISE[arm] * s): full
 gains on task 0 and hurts task 1; ot gains on task 0 less and leaves task 1 as none has it; cds
-is so noisy that its task-1 interval straddles -0.02: not shown to hurt, so it protects."""
+is so noisy that its task-1 interval straddles -0.02: neither shown hurt nor shown not hurt, so
+the verdict says that no task is shown hurt, and not that it protects."""
 NOISE = {"none": 0.005, "full": 0.005, "ot": 0.005, "cds": 0.1}
 
 
@@ -96,7 +97,8 @@ def test_protection_table_names_the_hurt_task_and_the_gain_over_full(tmp_path, w
     res = json.loads((tmp_path / "compare.json").read_text())["results"]["protection"]
     assert set(res) == {"full", "ot", "cds"}  # none is the baseline, not a row
     assert res["full"]["verdict"] == f"hurts {short_task(TASKS[1], True)}"
-    assert res["ot"]["verdict"] == res["cds"]["verdict"] == "protects"
+    assert res["ot"]["verdict"] == "protects"
+    assert res["cds"]["verdict"] == "no task shown hurt (1 of 2 shown not hurt)"
     low, high = res["cds"]["per_task"][1]["low"], res["cds"]["per_task"][1]["high"]
     assert low < -0.02 < high  # straddles: not wholly below, not shown above
     assert res["ot"]["tasks_shown_not_hurt"] == 2 and res["full"]["tasks_shown_not_hurt"] == 1

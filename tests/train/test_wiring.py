@@ -667,3 +667,38 @@ def test_a_run_of_ot_by_partners_resumes_to_the_uninterrupted_rows(tmp_path, rea
     want = read_rows(tmp_path / "whole" / "sharing.csv", timing=False)
     assert len(want) > 3 and got == want
     assert len({r["share_weight"] for r in want}) > 2  # weights vary: the check can fail
+
+
+# --------------------------------------------------------------------------- mixed share update
+def _rows(batch: sac.Batch, count: int) -> sac.Batch:
+    return jax.tree.map(lambda x: x[:count], batch)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n, share_with", [(2, "random"), (3, "all")])
+def test_mixed_makes_one_update_on_own_and_shared_rows_with_the_rule_weights(
+        n, share_with, stub, tmp_path):
+    """share_update=mixed: one update per round on B rows, the receiver's own (weight 1) and
+    B // (1 + k) of each of its k partners' (the rule's weight): as many updates as none."""
+    k = 1 if share_with == "random" else n - 1
+    weights = np.linspace(0.2, 0.9, k * n)  # pair p = s * n + i: s-th partner of task i
+    rule = stub(weights)
+    config = dataclasses.replace(_config(n, share_with=share_with), share_update="mixed")
+    before, after = _run(config, tmp_path / "run")
+    (_, _, shared), = rule.calls
+    buf = after.buffers
+    m = B // (1 + k)
+    mine = B - k * m
+    for i in range(n):
+        partners = [int(shared[s * n + i][0, 0]) for s in range(k)]
+        assert i not in partners and len(set(partners)) == k
+        parts = [_rows(_batch_of(buf, i), mine)] + [_rows(_batch_of(buf, j), m) for j in partners]
+        rows = jax.tree.map(lambda *x: np.concatenate(x), *parts)
+        w = np.concatenate([np.ones(mine)] + [np.full(m, weights[s * n + i]) for s in range(k)])
+        state = _one_task(before.learners, i)
+        want, _ = sac.update(state, rows, w.astype(np.float32), jax.random.key(0))
+        _assert_same_state(_one_task(after.learners, i), want)
+        # the check tells one mixed update from Algorithm 6's self-then-share updates
+        separate, _ = sac.update(state, _batch_of(buf, i), np.ones(B, np.float32),
+                                 jax.random.key(0))
+        assert _differs(want, separate)

@@ -42,25 +42,31 @@ from typing import Any
 
 from otshare.agents.config import DQNConfig, SACConfig
 
-__all__ = ["LEARNER_SETTINGS", "LearnerSetting", "SAC_SETTINGS", "learner_setting", "sac_setting"]
+__all__ = ["LEARNER_SETTINGS", "LearnerSetting", "SAC_SETTINGS", "learner_setting",
+           "recommended_learner", "sac_setting"]
 
 
 @dataclasses.dataclass(frozen=True)
 class LearnerSetting:
-    """A learner (``TrainConfig.algo``) and its hyper-parameters (the ``TrainConfig`` field of
-    that name)."""
+    """A learner (``TrainConfig.algo``), its hyper-parameters (the ``TrainConfig`` field of
+    that name) and how its policy is evaluated: ``eval_greedy`` True for a value-based learner,
+    whose policy is the greedy one (its sampled actions are its exploration), None to leave the
+    run's choice as it is."""
 
     algo: str
     hp: Any
+    eval_greedy: bool | None = None
 
     def apply(self, config):
-        """``config`` with this learner and these hyper-parameters; a learner that trains each
-        task alone gets ``sharing="none"``."""
+        """``config`` with this learner, these hyper-parameters and this evaluation; a learner
+        that trains each task alone gets ``sharing="none"``."""
         from otshare.agents.registry import get_learner
 
         changes = {"algo": self.algo, self.algo: self.hp}
         if not get_learner(self.algo).shares:
             changes["sharing"] = "none"
+        if self.eval_greedy is not None:
+            changes["eval_greedy"] = self.eval_greedy
         return dataclasses.replace(config, **changes)
 
 
@@ -72,12 +78,47 @@ LEARNER_SETTINGS: dict[str, LearnerSetting] = {
     "sac-stable": LearnerSetting("sac", SACConfig(entropy_backup=False, n_step=3)),
     "minigrid-nstep": LearnerSetting(
         "sac", SACConfig(n_step=5, buffer_size=100_000, learning_starts=5_000)),
-    "dqn": LearnerSetting("dqn", DQNConfig()),
-    "minigrid-dqn": LearnerSetting("dqn", _MINIGRID_DQN),
+    "dqn": LearnerSetting("dqn", DQNConfig(), eval_greedy=True),
+    "minigrid-dqn": LearnerSetting("dqn", _MINIGRID_DQN, eval_greedy=True),
     "minigrid-al": LearnerSetting("dqn", dataclasses.replace(_MINIGRID_DQN,
-                                                             advantage_learning=0.9)),
+                                                             advantage_learning=0.9),
+                                  eval_greedy=True),
 }
 """Every named learner setting (``--learner``)."""
+
+ROOMS_PREFIX = "OTShare/"
+MINIGRID_PREFIXES = ("MiniGrid-", "BabyAI-")
+"""How :func:`recommended_learner` tells the tasks apart: by their gymnasium ids."""
+
+
+def recommended_learner(tasks) -> tuple[str, str]:
+    """The learner setting the project recommends for ``tasks`` (task strings as ``--tasks``
+    takes them), and why, for a run that names none:
+
+    * otshare's rooms (``OTShare/...``): ``sac-stable``, which learns them and does not fall once
+      a room is solved (0 of 25 runs on ``rooms``; Table 4.5's SAC fell in 14 of 15);
+    * stock MiniGrid tasks (``MiniGrid-...``, ``BabyAI-...``, or with otshare's rooms):
+      ``minigrid-al``, evaluated greedily, the best of otshare's learners on MOORE's MiniGrid
+      tasks (docs/agents.md);
+    * any other gymnasium task: ``sac-stable``, the project's stable SAC; no setting was measured
+      on such tasks, so the reason says so.
+
+    >>> recommended_learner(["OTShare/Room-Left-v0", "OTShare/Room-Right-v0"])[0]
+    'sac-stable'
+    >>> recommended_learner(["MiniGrid-Empty-5x5-v0", "MiniGrid-Empty-Random-5x5-v0"])[0]
+    'minigrid-al'
+    >>> recommended_learner(["CartPole-v1"])
+    ('sac-stable', 'no setting was measured on tasks like these; sac-stable is the stable SAC of the rooms')
+    """
+    ids = [str(t).partition(":")[0] for t in tasks]
+    if ids and all(i.startswith(ROOMS_PREFIX) for i in ids):
+        return "sac-stable", ("the setting for otshare's rooms: it learns them and does not fall "
+                              "once a room is solved, where Table 4.5's SAC does")
+    if ids and all(i.startswith((ROOMS_PREFIX, *MINIGRID_PREFIXES)) for i in ids):
+        return "minigrid-al", ("the setting for stock MiniGrid tasks, evaluated greedily: the "
+                               "best of otshare's learners on MOORE's MiniGrid tasks")
+    return "sac-stable", ("no setting was measured on tasks like these; sac-stable is the stable "
+                          "SAC of the rooms")
 
 SAC_SETTINGS: dict[str, SACConfig] = {
     name: s.hp for name, s in LEARNER_SETTINGS.items() if s.algo == "sac"}

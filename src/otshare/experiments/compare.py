@@ -10,8 +10,10 @@ reproduction's. What a comparison is (its arms, directory layout, runs and plan)
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -28,6 +30,7 @@ from otshare.experiments.comparison import (
     parse_arms,
     quick_sizes,
     shared_settings,
+    with_matched,
 )
 from otshare.experiments.sweep import (
     RunOptions,
@@ -38,10 +41,65 @@ from otshare.experiments.sweep import (
 )
 from otshare.provenance import command_line, machine_info
 
-__all__ = ["COMPARE_FILE", "MIN_TASKS", "RUNS_DIR", "Arm", "arm_of", "check_inputs",
-           "check_runnable", "compare", "compare_specs", "make_plan", "parse_arms", "quick_sizes"]
+__all__ = ["COMPARE_FILE", "LOCK_FILE", "MIN_TASKS", "RUNS_DIR", "Arm", "RunsFailed", "arm_of",
+           "check_inputs", "check_runnable", "compare", "compare_specs", "folder_lock",
+           "make_plan", "parse_arms", "quick_sizes"]
 
-"""A comparison compares how tasks share experience: with one task there is nothing to share."""
+LOCK_FILE = ".compare.lock"
+"""Held (``flock``) by the command that trains into a comparison folder, for as long as it does."""
+
+
+class RunsFailed(RuntimeError):
+    """Some runs of a comparison failed; the others finished and the report was written.
+
+    Attributes
+    ----------
+    report : Path
+        ``compare.md`` (its statistics leave the failed runs out).
+    failed : list of dict
+        The failed runs' outcomes (``name``, ``error``, ``log`` relative to the folder).
+    """
+
+    def __init__(self, report: Path, failed: list[dict]):
+        self.report, self.failed = Path(report), failed
+        names = "; ".join(f"{o['name']} ({o.get('error')}; log: "
+                          f"{Path(report).parent / o['log']})" for o in failed)
+        super().__init__(f"{len(failed)} run(s) failed and are not in the report: {names}")
+
+
+@contextlib.contextmanager
+def folder_lock(out: Path):
+    """Hold ``OUT/.compare.lock`` while the block runs; ``ValueError`` at once if another
+    process holds it (two commands training into one folder would train every run twice and
+    overwrite each other's checkpoints). The lock goes with the process, also when it is
+    killed. Where ``fcntl`` is missing (Windows) the block runs unlocked."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_FILE
+    with path.open("a+") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            raise ValueError(f"{out} is in use: {holder} is training into it; wait until it "
+                             "ends (the same command then continues it), or choose another "
+                             "--out") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"otshare compare (pid {os.getpid()})\n")
+        fh.flush()
+        try:
+            yield
+        finally:
+            fh.seek(0)
+            fh.truncate()
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def check_inputs(base, seeds: Sequence[int], out: Path, backend: str = "local",
@@ -93,16 +151,32 @@ def compare(
     workers: int | None = None,
     address: str | None = None,
     progress: bool = True,
+    matched: bool = True,
+    notes: Sequence[str] = (),
 ) -> Path:
     """Run every arm x seed of ``base`` (a :class:`~otshare.config.TrainConfig`) into ``out`` and
     write the report; return the path of ``compare.md``.
 
+    With ``matched`` (the default), a comparison of ``none`` with a sharing rule also runs the
+    matched baseline ``none-Mx`` (:func:`~otshare.experiments.comparison.with_matched`): ``none``
+    with as many own-data updates per round as the sharing rules make updates, against which the
+    report judges every "sharing helps".
+
     Calling it again with the same tasks continues: finished runs are skipped, interrupted ones
-    resumed, and new arms or seeds are added to the comparison.
+    resumed, and new arms or seeds are added to the comparison. The folder is locked while this
+    call trains into it (:func:`folder_lock`). ``notes`` go to stderr once every check has
+    passed, before the first run starts.
+
+    Raises
+    ------
+    RunsFailed
+        After the report is written, when some run of this call failed.
     """
     from otshare.experiments.report.compare import build_compare_report
 
     arms, seeds = tuple(arms), tuple(seeds)
+    if matched:
+        arms = with_matched(arms, base)
     out = Path(out)
     check_inputs(base, seeds, out, backend, workers)  # everything is checked before any write
 
@@ -117,22 +191,48 @@ def compare(
                     "--out (or the same flags to continue it)")
         return None
 
-    previous = read_record(out / COMPARE_FILE, conflict)
     check_runnable(base, arms)
     prefix = "quick-" if quick else ""
     specs = compare_specs(base, arms, seeds, out, prefix)
-    plan = make_plan(base, arms, set(previous.get("seeds", [])) | set(seeds), suite, quick)
-    plan["arms"] = list(previous.get("arms", []))
-    plan["arms"] += [a.name for a in arms if a.name not in plan["arms"]]
-    started = now()
-    plan.update({
-        "started": started,
-        "first_started": first_started(previous, started),
-        "backend": backend,
-        "workers": workers or os.cpu_count(),
-        "machine": machine_info(),
-        "command": command_line(),
-    })
-    run_recorded(out / COMPARE_FILE, previous, plan, specs,
-                 RunOptions(backend, workers, address, progress))
-    return build_compare_report(out)
+    read_record(out / COMPARE_FILE, conflict)  # a folder this cannot continue: refused as it is
+    with folder_lock(out):  # from here on, this command alone writes into out
+        for note in notes:
+            print(note, file=sys.stderr, flush=True)
+        previous = read_record(out / COMPARE_FILE, conflict)
+        plan = make_plan(base, arms, set(previous.get("seeds", [])) | set(seeds), suite, quick)
+        plan["arms"] = list(previous.get("arms", []))
+        plan["arms"] += [a.name for a in arms if a.name not in plan["arms"]]
+        started = now()
+        command = command_line()
+        plan.update({
+            "started": started,
+            "first_started": first_started(previous, started),
+            "backend": backend,
+            "workers": workers or os.cpu_count(),
+            "machine": machine_info(),
+            "command": command,
+            "invocations": invocation_history(previous, command, started, arms, seeds),
+        })
+        record = run_recorded(out / COMPARE_FILE, previous, plan, specs,
+                              RunOptions(backend, workers, address, progress))
+        report = build_compare_report(out)
+    mine = {s.name for s in specs}
+    failed = [o for o in record["outcomes"] if o["name"] in mine and o["status"] == "failed"]
+    if failed:
+        raise RunsFailed(report, failed)
+    return report
+
+
+def invocation_history(previous: dict, command: list[str], started: str,
+                       arms: Sequence[Arm], seeds: Sequence[int]) -> list[dict]:
+    """The record's ``invocations``: every command that trained into the folder, in order, with
+    the arms and seeds it asked for (so a report names the commands its runs came from, not
+    only the last one). A record written before this list existed starts it with its last
+    ``command``, whose arms and seeds are not known."""
+    history = list(previous.get("invocations", []))
+    if not history and previous.get("command"):
+        history.append({"command": previous["command"], "started": previous.get("started"),
+                        "arms": None, "seeds": None})
+    history.append({"command": list(command), "started": started,
+                    "arms": [a.name for a in arms], "seeds": sorted(seeds)})
+    return history

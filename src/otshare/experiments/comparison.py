@@ -2,6 +2,10 @@
 
 An *arm* is a sharing rule with a reward label of the shared data, written ``RULE`` (label
 ``source``) or ``RULE+LABEL`` (e.g. ``ot+relabel``); ``none`` shares nothing, so it has no label.
+``none-Mx`` is ``none`` with ``M`` times the base's own-data updates (its learner's
+``gradient_steps`` times ``M``): the *matched* baseline, ``none-2x`` beside a rule that shares
+one batch per round, makes as many updates as that rule does (:func:`matched_arm`), so that a
+gain of sharing can be told from a gain of updating more often.
 
 Layout of a comparison directory::
 
@@ -23,9 +27,10 @@ from pathlib import Path
 
 from otshare.experiments.runner import RunSpec
 
-__all__ = ["COMPARE_FILE", "MIN_TASKS", "OUTPUT_ONLY", "PER_RUN", "RUNS_DIR", "Arm", "arm_of", "compare_specs", "config_json",
-           "learner_that_continues", "make_plan", "parse_arms", "quick_config", "quick_sizes",
-           "shared_settings"]
+__all__ = ["COMPARE_FILE", "MIN_TASKS", "OUTPUT_ONLY", "PER_RUN", "RUNS_DIR", "Arm", "arm_of",
+           "compare_specs", "config_json", "learner_that_continues", "make_plan", "matched_arm",
+           "matched_times", "parse_arms", "quick_config", "quick_sizes", "shared_settings",
+           "with_matched", "with_updates"]
 
 COMPARE_FILE = "compare.json"
 MIN_TASKS = 2
@@ -35,20 +40,78 @@ RUNS_DIR = "runs"
 
 @dataclasses.dataclass(frozen=True)
 class Arm:
-    """A sharing rule and the reward label of the data it shares."""
+    """A sharing rule, the reward label of the data it shares, and (``none`` only) how many
+    times the base's own-data updates it makes."""
 
     rule: str
     label: str = "source"
+    updates: int = 1
 
     @property
     def name(self) -> str:
+        if self.updates > 1:
+            return f"{self.rule}-{self.updates}x"
         return self.rule if self.label == "source" else f"{self.rule}+{self.label}"
 
+    @property
+    def matched(self) -> bool:
+        """Whether it is a ``none`` with more own-data updates than the base (``none-Mx``)."""
+        return self.updates > 1
 
-def arm_of(config: dict) -> Arm:
-    """The arm of a run from its saved config (``config.json`` as a dict)."""
+
+def _gradient_steps(config: dict) -> int | None:
+    """The replay learner's ``gradient_steps`` in a stored config (None for a rollout learner)."""
+    hp = config.get(config.get("algo", "sac"), {})
+    value = hp.get("gradient_steps") if isinstance(hp, dict) else None
+    return int(value) if isinstance(value, (int, float)) and value > 0 else None
+
+
+def arm_of(config: dict, base: dict | None = None) -> Arm:
+    """The arm of a run from its saved config (``config.json`` as a dict). With the
+    comparison's ``base`` config, a ``none`` run whose learner makes ``M > 1`` times the base's
+    ``gradient_steps`` is ``none-Mx``."""
     rule = config.get("sharing", "none")
-    return Arm(rule, "source" if rule == "none" else config.get("share_reward", "source"))
+    if rule != "none":
+        return Arm(rule, config.get("share_reward", "source"))
+    mine, theirs = _gradient_steps(config), None if base is None else _gradient_steps(base)
+    if mine and theirs and mine > theirs and mine % theirs == 0:
+        return Arm("none", updates=mine // theirs)
+    return Arm("none")
+
+
+def matched_arm(base) -> Arm:
+    """The ``none`` that makes as many own-data updates per round as a sharing rule of ``base``
+    (a ``TrainConfig``) makes updates: ``base.sharing_updates`` times the base's (``none-2x``
+    with one partner per round, ``none-4x`` with ``share_with="all"`` and four tasks)."""
+    return Arm("none", updates=base.sharing_updates)
+
+
+def with_matched(arms: Sequence[Arm], base) -> tuple[Arm, ...]:
+    """``arms`` with the matched baseline (:func:`matched_arm`) after ``none``, when ``none``
+    and a sharing rule are among them, a sharing round makes more updates than ``none``'s
+    (not with ``share_update="mixed"``) and no ``none-Mx`` is there (a user's own is kept)."""
+    arms = tuple(arms)
+    if (Arm("none") not in arms or not any(a.rule != "none" for a in arms)
+            or any(a.matched for a in arms) or base.sharing_updates < 2):
+        return arms
+    at = arms.index(Arm("none")) + 1
+    return arms[:at] + (matched_arm(base),) + arms[at:]
+
+
+def with_updates(config, times: int):
+    """``config`` (a ``TrainConfig``) whose replay learner makes ``times`` times its updates
+    (``gradient_steps``); ``ValueError`` for a learner that makes no replay updates."""
+    from otshare.agents.registry import learner_of
+
+    learner = learner_of(config)
+    if times == 1:
+        return config
+    if not learner.shares:
+        raise ValueError(f"none-{times}x needs a replay learner (its gradient_steps); "
+                         f"{config.algo} trains each task alone")
+    hp = learner.hyper(config)
+    return dataclasses.replace(config, **{learner.name: dataclasses.replace(
+        hp, gradient_steps=hp.gradient_steps * times)})
 
 
 def _split(values: str | Sequence[str]) -> list[str]:
@@ -62,6 +125,8 @@ def parse_arms(rules: str | Sequence[str], labels: str | Sequence[str] = ("sourc
 
     >>> [a.name for a in parse_arms("none,full,ot+zero", "source,relabel")]
     ['none', 'full', 'full+relabel', 'ot+zero']
+    >>> parse_arms("none,none-3x")[1]
+    Arm(rule='none', label='source', updates=3)
     """
     from otshare.sharing import RULES
     from otshare.sharing.labels import REWARD_LABELS
@@ -73,6 +138,11 @@ def parse_arms(rules: str | Sequence[str], labels: str | Sequence[str] = ("sourc
                              f"{', '.join(REWARD_LABELS)}")
     arms: list[Arm] = []
     for item in _split(rules):
+        times = matched_times(item)
+        if times is not None:
+            if Arm("none", updates=times) not in arms:
+                arms.append(Arm("none", updates=times))
+            continue
         rule, _, lab = item.partition("+")
         if rule not in RULES:
             raise ValueError(f"unknown sharing rule {rule!r} in --rules; choose from "
@@ -87,6 +157,19 @@ def parse_arms(rules: str | Sequence[str], labels: str | Sequence[str] = ("sourc
     if not arms:
         raise ValueError("--rules is empty: give at least one rule, e.g. --rules none,full,ot")
     return tuple(arms)
+
+
+def matched_times(item: str) -> int | None:
+    """``M`` of an item ``none-Mx`` of ``--rules`` (``ValueError`` for ``M < 2``), else None."""
+    import re
+
+    match = re.fullmatch(r"none-(\d+)x", item)
+    if match is None:
+        return None
+    times = int(match.group(1))
+    if times < 2:
+        raise ValueError(f"--rules item {item!r}: none-Mx needs M >= 2 (none-1x is none)")
+    return times
 
 
 def quick_sizes(total_steps: int, n_tasks: int, seeds: int) -> tuple[int, int]:
@@ -108,11 +191,14 @@ def quick_config(config, seeds: int):
 
 def compare_specs(base, arms: Sequence[Arm], seeds: Sequence[int], out: Path,
                   prefix: str = "") -> list[RunSpec]:
-    """One run per arm and seed: ``base`` with the arm's rule, label and the seed."""
+    """One run per arm and seed: ``base`` with the arm's rule, label and the seed (and, for
+    ``none-Mx``, ``M`` times its learner's updates: :func:`with_updates`)."""
     specs = []
     for arm in arms:
         for seed in seeds:
-            cfg = dataclasses.replace(base, sharing=arm.rule, share_reward=arm.label, seed=seed)
+            cfg = with_updates(dataclasses.replace(base, sharing=arm.rule,
+                                                   share_reward=arm.label, seed=seed),
+                               arm.updates)
             name = f"{prefix}{arm.name}-s{seed}"
             specs.append(RunSpec(name, cfg, Path(out) / RUNS_DIR / name))
     return specs

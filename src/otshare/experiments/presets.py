@@ -1,6 +1,7 @@
 """Named training presets: the thesis's settings, plus a tiny one for smoke tests.
 
-A preset is a complete :class:`~otshare.config.TrainConfig`; command-line flags given with
+A preset is a complete :class:`~otshare.config.TrainConfig` (the thesis's name their rule,
+``ot``, and learner, Table 4.5's SAC, whatever ``otshare train`` recommends without one); command-line flags given with
 ``--preset NAME`` override its fields. The command line finds presets through
 :mod:`otshare.experiments.registry`.
 """
@@ -34,10 +35,11 @@ def _presets() -> dict[str, TrainConfig]:
                                   total_steps=3 * 100_000, ppo=PPOConfig()),
         # Sec. 4.2.1, Fig. 4.6: left and right rooms, SAC, Table 4.5.
         "left-right": TrainConfig(tasks=("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"),
-                                  total_steps=100_000, sac=SACConfig()),
+                                  sharing="ot", total_steps=100_000, sac=SACConfig()),
         # A few seconds end to end: for tests and for trying the CLI.
         "tiny": TrainConfig(
             tasks=("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"),
+            sharing="ot",
             total_steps=600,
             eval_every=150,
             eval_episodes=2,
@@ -47,7 +49,7 @@ def _presets() -> dict[str, TrainConfig]:
     # Sec. 4.2.2, Fig. 4.8: 2, 4 and 6 multi-colour agents, 100k steps in all.
     for k in (2, 4, 6):
         presets[f"multicolor-{k}"] = TrainConfig(
-            tasks=multicolor_task_labels(k), total_steps=100_000, sac=SACConfig()
+            tasks=multicolor_task_labels(k), sharing="ot", total_steps=100_000, sac=SACConfig()
         )
     return presets
 

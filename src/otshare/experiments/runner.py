@@ -428,8 +428,7 @@ def _sigterm_as_interrupt():
         yield
         return
 
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+    from otshare.interrupt import interrupt  # never lost inside a gc callback
 
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:

@@ -40,6 +40,7 @@ from otshare.sharing.rules import (
     DISTANCES,
     AlignConfig,
     NEEDS,
+    RECOMMENDED,
     RULES,
     CDSConfig,
     OTConfig,
@@ -51,6 +52,6 @@ from otshare.sharing.rules import (
     rule_inputs,
 )
 
-__all__ = ["DISTANCES", "NEEDS", "RULES", "AlignConfig", "CDSConfig", "RuleInputs",
+__all__ = ["DISTANCES", "NEEDS", "RECOMMENDED", "RULES", "AlignConfig", "CDSConfig", "RuleInputs",
            "ShareDecision",
            "OTConfig", "SharingConfig", "SharingRule", "make_rule", "rule_inputs"]

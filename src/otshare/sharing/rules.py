@@ -482,6 +482,11 @@ RULES: dict[str, Callable[[RuleOptions], SharingRule]] = {
     "align": _align,
 }
 
+RECOMMENDED = "full"
+"""The rule ``otshare train`` uses when none is given: the one the project's comparisons
+recommend (docs/compare.md, "Which rule to use"). The thesis presets and ``otshare reproduce``
+keep the thesis's ``ot``."""
+
 
 def make_rule(name: str, ot: OTConfig = OTConfig(), cds: CDSConfig = CDSConfig(),
               align: AlignConfig = AlignConfig()) -> SharingRule:

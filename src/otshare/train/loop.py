@@ -40,6 +40,7 @@ from otshare.sharing.labels import Relabel, relabel_spec
 from otshare.train import run_dir
 from otshare.train.evaluation import evaluate
 from otshare.train.onpolicy import run_rollout
+from otshare.train.platform import check_platform
 from otshare.train.round import RoundContext, overlap_rule, play_round, replay_steps
 from otshare.train.run_dir import RunPaths, RunStatus, read_run_config, run_status
 from otshare.train.state import RunState, init_state, load_state, save_state
@@ -84,9 +85,10 @@ def relabel_of(config: TrainConfig) -> Relabel | None:
 
 
 def check_run(config: TrainConfig) -> None:
-    """Raise ``ValueError`` if ``config`` cannot train: an unknown task, tasks whose spaces
-    differ (for learners that share), or relabelling asked of a task that cannot (the checks
-    ``train`` makes before it writes anything)."""
+    """Raise ``ValueError`` if ``config`` cannot train: a JAX platform that cannot start, an
+    unknown task, tasks whose spaces differ (for learners that share), or relabelling asked of a
+    task that cannot (the checks ``train`` makes before it writes anything)."""
+    check_platform()
     specs = config.task_specs
     envs = [make_task_env(s) for s in specs]
     try:
@@ -108,7 +110,8 @@ def round_context(config: TrainConfig, relabel: Relabel | None, n_actions: int) 
         rule=make_rule(config.sharing, config.ot, config.cds, config.align),
         groups=np.asarray(config.group_ids), share_reward=config.share_reward,
         share_with=config.share_with, features=config.ot.features, relabel=relabel,
-        overlap=overlap_rule(), n_actions=n_actions, align_every=config.align.every)
+        overlap=overlap_rule(), n_actions=n_actions, align_every=config.align.every,
+        share_update=config.share_update)
 
 
 def _evaluation(state: RunState, config: TrainConfig, labels: list[str],
@@ -189,12 +192,15 @@ def _refuse_existing(paths: RunPaths) -> None:
 
 
 def train(config: TrainConfig, out: Path, progress: bool = True,
-          on_eval: Callback | None = None) -> Path:
+          on_eval: Callback | None = None, notes: tuple[str, ...] = ()) -> Path:
     """Train ``config`` into the run directory ``out`` (created; must not hold a run already).
 
     Everything is checked (tasks, spaces, relabelling, TensorBoard's package) before anything is
-    written, so a refused run leaves no folder behind."""
+    written, so a refused run leaves no folder behind. ``notes`` (e.g. which defaults the
+    command line chose, and why) go to stderr once the checks have passed, before the run's
+    own first line."""
     started = time.perf_counter()
+    check_platform()
     if config.tensorboard:
         tensorboard_class()
     paths = RunPaths(Path(out))
@@ -207,6 +213,8 @@ def train(config: TrainConfig, out: Path, progress: bool = True,
         state, labels = init_state(config, relabel)
     else:
         check_run(config)
+    for note in notes:
+        print(note, file=sys.stderr, flush=True)
     paths.root.mkdir(parents=True, exist_ok=True)
     save_config(config, paths.config)
     paths.manifest.write_text(json.dumps(_manifest(config), indent=2) + "\n")
@@ -218,6 +226,7 @@ def resume(run_dir_: Path, progress: bool = True, on_eval: Callback | None = Non
     """Continue the run in ``run_dir_`` from its last checkpoint (or from the start if it has
     none); a run that reached its last step but was killed before its end is finished."""
     started = time.perf_counter()
+    check_platform()
     paths = RunPaths(Path(run_dir_))
     config = read_run_config(paths)
     labels = [s.label for s in config.task_specs]

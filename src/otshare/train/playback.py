@@ -66,10 +66,12 @@ def evaluate_run(run: Path, task: str | None = None, episodes: int = 10, greedy:
     trained agents; with ``render``, the first episode of each task is written as
     ``render/task<i>.gif``. ``ValueError`` / ``FileNotFoundError`` naming what is missing."""
     from otshare.envs import make_env
+    from otshare.train.platform import check_platform
     from otshare.train.policy import load_policy
 
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    check_platform()
     paths = RunPaths(Path(run))
     config = read_run_config(paths)
     if render is not None and render.exists() and not render.is_dir():

@@ -6,7 +6,6 @@ Used to roll out trained agents, e.g. for state-visitation heatmaps
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 from typing import Callable
 
@@ -15,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from otshare.agents.registry import learner_of, restore_states
-from otshare.train.run_dir import RunPaths, read_run_config
+from otshare.train.run_dir import DamagedFile, RunPaths, load_pickle, read_run_config
 
 __all__ = ["load_learner_state", "load_policy"]
 
@@ -35,12 +34,17 @@ def load_learner_state(run_dir: Path, task_index: int):
         path = paths.learner_state(task_index)
         if not path.is_file():
             raise FileNotFoundError(f"{path} is missing: the run has not finished this task")
-        with path.open("rb") as fh:
-            return config, jax.tree.map(jnp.asarray, pickle.load(fh))
+        state = load_pickle(path, "the trained state of this task is lost; train the run "
+                                  "again to evaluate it")
+        return config, jax.tree.map(jnp.asarray, state)
     if not paths.checkpoint.is_file():  # the stacked learners of the last checkpoint
         raise FileNotFoundError(f"{paths.checkpoint} is missing: no evaluation was reached")
-    with paths.checkpoint.open("rb") as fh:
-        learners = pickle.load(fh)["learners"]
+    payload = load_pickle(paths.checkpoint, "the trained agents of this run are lost; train "
+                                            "it again (or --resume it) to evaluate them")
+    if not isinstance(payload, dict) or "learners" not in payload:
+        raise DamagedFile(f"{paths.checkpoint} holds no learners: it is not a checkpoint of "
+                          "otshare train")
+    learners = payload["learners"]
     learners = restore_states(learner_of(config).load(), jax.tree.map(jnp.asarray, learners))
     return config, jax.tree.map(lambda x: x[task_index], learners)
 

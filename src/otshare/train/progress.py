@@ -40,6 +40,8 @@ def describe(config, out: Path, resumed_at: int | None = None) -> str:
         rule = f"sharing {config.sharing}"
         if config.sharing != "none":
             rule += f", {config.share_reward} rewards, partner {config.share_with}"
+            if config.share_update == "mixed":
+                rule += ", shared rows mixed into each update's batch"
     tasks = ", ".join(short_task(t) for t in config.tasks)
     start = "" if resumed_at is None else f", resumed at agent step {resumed_at}"
     return (f"otshare train: {n} task{'s' * (n > 1)} ({tasks}); {rule}; {described}; seed "

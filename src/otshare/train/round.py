@@ -6,7 +6,9 @@ A round (``n_step_interact = n_step_update_self = n_step_update_share = 1``, as 
 1. **act and store**: every agent acts in its own environment (in each of its ``num_envs``
    environments, in one batch); the transitions go into its own replay buffer
    (:func:`act_and_store`);
-2. **self update**: every agent updates on a batch of its own buffer, weight 1;
+2. **self update**: every agent updates on a batch of its own buffer, weight 1 (with
+   ``share_update="mixed"`` this update waits for step 3 and takes the shared rows in:
+   :func:`mixed_batch`; step 5 is then part of it);
 3. **rule**: for every agent (the *receiver*) and its partner task(s), the sharing rule weighs a
    batch of the partner's buffer (the *shared* batch) from the receiver's *own* batch of step 2,
    a second own batch (so that D_self can be measured), the partner's batch, and what else the
@@ -47,7 +49,7 @@ from otshare.train.novelty import count_bonus, new_counts
 from otshare.train.tasks import agent_position, episode_success
 
 __all__ = ["AlignMemory", "PairHistory", "ReplaySteps", "RoundContext", "act_and_store",
-           "align_memory", "alignment_due", "fold_history", "new_align_memory",
+           "align_memory", "alignment_due", "fold_history", "mixed_batch", "new_align_memory",
            "new_pair_history", "overlap_rule", "pair_history", "play_round", "replay_steps",
            "stack", "update_round"]
 
@@ -65,6 +67,7 @@ class ReplaySteps(NamedTuple):
     self_step: Any  # (states, batch, key) -> (states, metrics, key)
     share_step: Any  # (states, batch, share_batches, share_weights, key) -> (states, metrics, key)
     share_only: Any  # (states, share_batches, share_weights, key) -> (states, key)
+    weighted_step: Any  # (states, batch, weights, key) -> (states, metrics, key)
     q_values: Any  # (states, own_obs, own_action, shared_obs, shared_action) -> (n, 1 + k, B)
     alignment: Any  # (states, own, second, shared) -> (cos_self (n,), cos_share (n, k))
 
@@ -81,11 +84,15 @@ def replay_steps(learner: ModuleType) -> ReplaySteps:
         actions = jax.vmap(learner.act, in_axes=(0, 0, 0, None))(states, obs, keys, greedy)
         return actions, key
 
-    def self_updates(states, batch, key):
+    def weighted_updates(states, batch, weights, key):
+        """One update of every task on its batch (n, B, ...) with per-sample ``weights``."""
         key, sub = jax.random.split(key)
-        n, b = batch.action.shape
-        states, metrics = vupdate(states, batch, jnp.ones((n, b)), jax.random.split(sub, n))
+        states, metrics = vupdate(states, batch, weights,
+                                  jax.random.split(sub, batch.action.shape[0]))
         return states, metrics, key
+
+    def self_updates(states, batch, key):
+        return weighted_updates(states, batch, jnp.ones(batch.action.shape), key)
 
     def share_updates(states, share_batches, share_weights, key):
         """One share update per leading entry of ``share_batches`` (k, n, B, ...), with the
@@ -147,7 +154,7 @@ def replay_steps(learner: ModuleType) -> ReplaySteps:
         return jax.vmap(per_task, in_axes=(0, 0, 0, 1))(states, own, second, shared)
 
     return ReplaySteps(act_all, jax.jit(self_updates), share_step, jax.jit(share_updates),
-                       q_values, alignment)
+                       jax.jit(weighted_updates), q_values, alignment)
 
 
 def overlap_rule() -> bool:
@@ -278,6 +285,7 @@ class RoundContext:
     overlap: bool  # overlap_rule() of this process
     n_actions: int
     align_every: int = 1  # AlignConfig.every: the align rule measures every this many rounds
+    share_update: str = "separate"  # TrainConfig.share_update: "mixed" folds shared rows in
     sampled: jax.Array = dataclasses.field(default_factory=lambda: jnp.asarray(False))
     """``greedy=False`` for ``act_all``, on the device once (not transferred every step)."""
 
@@ -378,8 +386,9 @@ def update_round(state, ctx: RoundContext) -> dict:
     # pair's last cosines (AlignConfig.every): then its round needs no measurement at all
     aligns = bool(k) and "alignment" in needs and alignment_due(
         align_memory(state), receivers, others, ctx.align_every)
-    split = bool(k) and ("q_values" in needs or aligns
-                         or ("features" in needs and ctx.overlap))
+    mixed = ctx.share_update == "mixed"  # one update, on own and shared rows: after the rule
+    split = bool(k) and not mixed and ("q_values" in needs or aligns
+                                       or ("features" in needs and ctx.overlap))
     if split:  # dispatched: XLA runs the self update while the host goes on
         state.learners, metrics, state.key = steps.self_step(state.learners, batch, state.key)
     weights = np.zeros((k, n, hp.batch_size), np.float32)
@@ -403,7 +412,11 @@ def update_round(state, ctx: RoundContext) -> dict:
     if weights.any():
         if share_batches is None:
             share_batches = labelled_batches(ctx, shared, receivers, k, n)
-        if split:
+        if mixed:
+            rows, row_weights = mixed_batch(batch, share_batches, weights)
+            state.learners, metrics, state.key = steps.weighted_step(state.learners, rows,
+                                                                     row_weights, state.key)
+        elif split:
             state.learners, state.key = steps.share_only(state.learners, share_batches, weights,
                                                          state.key)
         else:
@@ -412,6 +425,35 @@ def update_round(state, ctx: RoundContext) -> dict:
     elif not split:
         state.learners, metrics, state.key = steps.self_step(state.learners, batch, state.key)
     return metrics
+
+
+def mixed_batch(own, shared, weights: np.ndarray):
+    """The one batch of ``share_update="mixed"``: for every receiver (n), the first ``B - k m``
+    rows of its own batch (weight 1) and the first ``m = B // (1 + k)`` rows of each of its
+    ``k`` shared batches (the rule's weights), ``B`` rows in all: as many as an update of
+    ``none``. ``own`` has leading axes (n, B), ``shared`` (k, n, B), ``weights`` is (k, n, B).
+
+    >>> from collections import namedtuple
+    >>> B = namedtuple("B", "obs discount")
+    >>> own = B(np.zeros((1, 4)), None)
+    >>> shared = B(np.ones((1, 1, 4)), None)
+    >>> rows, w = mixed_batch(own, shared, np.full((1, 1, 4), 0.5, np.float32))
+    >>> rows.obs.tolist(), rows.discount, w.tolist()
+    ([[0.0, 0.0, 1.0, 1.0]], None, [[1.0, 1.0, 0.5, 0.5]])
+    """
+    k, n, b = weights.shape
+    m = b // (1 + k)
+    mine = b - k * m
+
+    def join(o, sh):
+        if o is None:  # a field the batch does not carry (one-step targets: no discount)
+            return None
+        return np.concatenate([o[:, :mine]] + [sh[s, :, :m] for s in range(k)], axis=1)
+
+    rows = type(own)(*(join(o, sh) for o, sh in zip(own, shared)))
+    row_weights = np.concatenate([np.ones((n, mine), np.float32)]
+                                 + [weights[s, :, :m] for s in range(k)], axis=1)
+    return rows, row_weights
 
 
 def labelled_batches(ctx: RoundContext, shared: Transitions, receivers: np.ndarray, k: int,

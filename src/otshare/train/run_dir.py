@@ -36,7 +36,8 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 __all__ = ["CHECKPOINT_VERSION", "METRICS_COLUMNS", "ROLLOUT_COLUMNS", "SHARE_COLUMNS",
-           "TIMING_COLUMNS", "RunPaths", "is_finished", "load_checkpoint", "mark_finished",
+           "TIMING_COLUMNS", "DamagedFile", "RunPaths", "is_finished", "load_checkpoint",
+           "load_pickle", "mark_finished",
            "read_done", "read_rows", "read_run_config", "RunStatus", "run_status", "save_checkpoint", "save_pickle",
            "write_rows"]
 
@@ -244,19 +245,31 @@ def save_checkpoint(paths: RunPaths, payload: dict) -> None:
     save_pickle(paths.checkpoint, payload)
 
 
+class DamagedFile(ValueError):
+    """A run folder's pickled file that cannot be read back (truncated, overwritten, or written
+    by other code); its message says what to do."""
+
+
+def load_pickle(path: Path, what_to_do: str) -> Any:
+    """The object pickled at ``path``; :class:`DamagedFile` naming the file, the error and
+    ``what_to_do`` if it cannot be read back."""
+    try:
+        with Path(path).open("rb") as fh:
+            return pickle.load(fh)
+    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError,
+            ValueError, TypeError, KeyError, OSError) as err:
+        raise DamagedFile(f"{path} is damaged ({type(err).__name__}: {err}); "
+                          f"{what_to_do}") from None
+
+
 def load_checkpoint(paths: RunPaths) -> dict:
     """The payload :func:`save_checkpoint` wrote; ``ValueError`` saying what to do if it is
     damaged or from another version."""
-    try:
-        with paths.checkpoint.open("rb") as fh:
-            payload = pickle.load(fh)
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError,
-            ValueError, TypeError, OSError) as err:
-        raise ValueError(
-            f"{paths.checkpoint} is damaged ({type(err).__name__}: {err}); metrics.csv keeps "
-            "every row written so far. To go on, delete checkpoint.pkl and run --resume again "
-            f"(it restarts {paths.root} from the start and rewrites metrics.csv), or keep this "
-            "folder and train into another --out") from None
+    payload = load_pickle(
+        paths.checkpoint,
+        "metrics.csv keeps every row written so far. To go on, delete checkpoint.pkl and run "
+        f"--resume again (it restarts {paths.root} from the start and rewrites metrics.csv), or "
+        "keep this folder and train into another --out")
     if not isinstance(payload, dict) or payload.pop("version", None) != CHECKPOINT_VERSION:
         raise ValueError(f"{paths.checkpoint} was written by another otshare version; train "
                          "into another --out (or delete checkpoint.pkl to restart this run)")

@@ -63,15 +63,19 @@ class RunState:
 
 def make_envs(config, streams: int, seed_of) -> tuple[list, np.ndarray, np.ndarray]:
     """The training envs of every task (``streams`` each, task-major), each reset with
-    ``seed_of(task, env)``: (envs, observations, agent positions)."""
+    ``seed_of(task, env)``: (envs, observations, agent positions). ``ValueError`` naming the
+    first two tasks whose spaces differ (:func:`~otshare.train.tasks.check_spaces`), before
+    their observations are stacked."""
     envs, obs, pos = [], [], []
-    for i, spec in enumerate(config.task_specs):
+    specs = config.task_specs
+    for i, spec in enumerate(specs):
         for e in range(streams):
             env = make_task_env(spec)
             o, info = env.reset(seed=seed_of(i, e))
             envs.append(env)
             obs.append(o)
             pos.append(agent_position(info))
+    check_spaces(envs[::streams], [s.label for s in specs])
     return envs, np.stack(obs), np.stack(pos)
 
 

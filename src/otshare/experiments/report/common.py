@@ -25,6 +25,18 @@ SETUP_COLOURS = {"none": "tab:gray", "full": "tab:orange", "ot": "tab:blue", "cd
                  "oracle": "tab:purple", "align": "tab:red"}
 
 
+def arm_colour(name: str) -> str | None:
+    """An arm's colour in the figures: its rule's (:data:`SETUP_COLOURS`), black for the matched
+    baseline ``none-Mx``, matplotlib's next colour (None) for any other arm.
+
+    >>> arm_colour("ot"), arm_colour("none-2x"), arm_colour("ot+zero")
+    ('tab:blue', 'black', None)
+    """
+    if name.startswith("none-") and name.endswith("x"):
+        return "black"
+    return SETUP_COLOURS.get(name)
+
+
 # --------------------------------------------------------------------------- loading results
 @dataclass
 class Run:
@@ -101,6 +113,19 @@ class _Doc:
         self.add(f"![{self.cap(caption)}]({rel.as_posix()})", "", f"*{self.cap(caption)}*", "")
 
 
+def save_figure(doc: _Doc, fig, root: Path, filename: str, caption: str) -> Path:
+    """Lay ``fig`` out, write it as ``root/figures/filename``, close it and add it to ``doc``
+    with ``caption``; return its path."""
+    plt = _plt()
+    fig.tight_layout()
+    path = root / FIG_DIR / filename
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    doc.figure(path, root, caption)
+    return path
+
+
 def _fmt(x: float, digits: int = 3) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "nan"
@@ -144,7 +169,7 @@ def _diff(a: np.ndarray, b: np.ndarray) -> agg.CI:
 
 def _plot_curves(ax, curves: dict[str, agg.Curve], title: str, ylabel: str = "eval return"):
     for name, c in curves.items():
-        colour = SETUP_COLOURS.get(name)
+        colour = arm_colour(name)
         ax.plot(c.steps, c.mean, label=f"{name} (n={len(c.runs)})", color=colour)
         ax.fill_between(c.steps, c.low, c.high, alpha=0.25, color=colour)
     ax.set_title(title, fontsize=9)

@@ -28,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,12 +38,17 @@ from otshare.agents.registry import learner_of
 from otshare.config import config_from_dict
 from otshare.experiments import aggregate as agg
 from otshare.experiments.comparison import COMPARE_FILE, MIN_TASKS, RUNS_DIR, arm_of
+from otshare.experiments.report.alone import (
+    Alone,
+    alone_of,
+    alone_table,
+    matched_name,
+    qualified,
+    stronger_baseline,
+)
 from otshare.experiments.report.common import (
-    FIG_DIR,
-    N_BOOT,
     Run,
     _curve,
-    _diff,
     _Doc,
     _fmt,
     _jsonable,
@@ -52,8 +56,14 @@ from otshare.experiments.report.common import (
     _plot_curves,
     _plt,
     load_runs,
+    save_figure,
 )
 from otshare.experiments.report.costs import RunCost, run_cost
+from otshare.experiments.report.field import IMPROVEMENT_TEXT, improvement_rows, plot_profiles
+from otshare.experiments.report.pairs import cell as _cell
+from otshare.experiments.report.pairs import ci_of as _ci
+from otshare.experiments.report.pairs import diff_or_point as _diff_or_point
+from otshare.experiments.report.pairs import pair_of
 from otshare.experiments.report.verdicts import (
     COMPARE_VERDICT_TEXT,
     MARGIN,
@@ -114,15 +124,17 @@ class ArmResults:
         return self.n_seeds >= MIN_SEEDS
 
 
-def load_arms(source: Path | Sequence[Run], order: Sequence[str] = ()
-              ) -> tuple[dict[str, ArmResults], list[Run]]:
+def load_arms(source: Path | Sequence[Run], order: Sequence[str] = (),
+              base: dict | None = None) -> tuple[dict[str, ArmResults], list[Run]]:
     """The finished runs of a comparison (its directory: the runs under ``runs/``; or a list of
-    runs) grouped by arm (in ``order`` first, then as found), and the unfinished ones."""
+    runs) grouped by arm (in ``order`` first, then as found), and the unfinished ones. With the
+    comparison's stored ``base`` config, a ``none`` run with more updates than the base's is the
+    matched baseline ``none-Mx`` (:func:`~otshare.experiments.comparison.arm_of`)."""
     runs = load_runs(Path(source) / RUNS_DIR) if isinstance(source, (str, Path)) else list(source)
     by_arm: dict[str, list[Run]] = {}
     for r in runs:
         if r.finished:
-            by_arm.setdefault(arm_of(r.config).name, []).append(r)
+            by_arm.setdefault(arm_of(r.config, base).name, []).append(r)
     names = [a for a in order if a in by_arm] + [a for a in by_arm if a not in order]
     out = {}
     for name in names:
@@ -145,20 +157,6 @@ def pair_verdict(d: agg.CI, a: str, b: str, margin: float = MARGIN) -> str:
     return compare_pair(d, a, b, margin)
 
 
-def _ci(scores: np.ndarray, enough: bool) -> agg.CI:
-    """The mean of ``scores`` (runs, tasks) with its bootstrap CI, or with NaN bounds ("not
-    computed") when the runs are too few seeds."""
-    if enough:
-        return agg.bootstrap_ci(scores, agg.mean, N_BOOT)
-    return agg.CI(agg.mean(scores), math.nan, math.nan)
-
-
-def _cell(ci: agg.CI) -> str:
-    if math.isnan(ci.low):
-        return f"{ci.estimate:.3f} [CI not computed]"
-    return ci.format()
-
-
 def _without_band(curve: agg.Curve) -> agg.Curve:
     nan = np.full_like(curve.mean, np.nan)
     return dataclasses.replace(curve, low=nan, high=nan)
@@ -171,28 +169,13 @@ def _first_arm(arms: dict[str, ArmResults], rule: str) -> ArmResults | None:
     return next((a for a in arms.values() if a.rule == rule), None)
 
 
-def _diff_or_point(a: np.ndarray, b: np.ndarray, enough: bool) -> agg.CI:
-    """``mean(a) - mean(b)`` with its bootstrap CI, or with NaN bounds without enough seeds."""
-    if enough:
-        return _diff(a, b)
-    return agg.CI(float(a.mean() - b.mean()), math.nan, math.nan)
-
-
-def pair_of(x_auc: np.ndarray, y_auc: np.ndarray, x: str, y: str) -> tuple[agg.CI, str]:
-    """The mean AUC of arm ``x`` minus arm ``y``'s (runs x tasks each) with its CI, and the
-    pairwise verdict; the point difference and "not computed" with fewer than
-    :data:`MIN_SEEDS` seeds of either."""
-    seeds = min(len(x_auc), len(y_auc))
-    d = _diff_or_point(x_auc, y_auc, seeds >= MIN_SEEDS)
-    return d, pair_verdict(d, x, y) if seeds >= MIN_SEEDS else not_computed(seeds)
-
-
 @dataclass(frozen=True)
 class Protection:
-    """The protection verdict of one rule (issue 18): per task its AUC minus ``none``'s,
-    the verdict of :func:`~otshare.experiments.report.verdicts.protects`, how many tasks are
-    shown not hurt, and the rule's mean AUC minus ``full``'s with its pairwise verdict (None for
-    ``full`` itself or without a ``full`` arm)."""
+    """The protection verdict of one rule: per task its AUC minus the baseline's (the stronger
+    of ``none`` and the matched ``none-Mx``), the verdict of
+    :func:`~otshare.experiments.report.verdicts.protects`, how many tasks are shown not hurt,
+    and the rule's mean AUC minus ``full``'s with its pairwise verdict (None for ``full``
+    itself or without a ``full`` arm)."""
 
     per_task: list[agg.CI]
     verdict: str
@@ -212,10 +195,10 @@ def protection_of(name: str, auc: np.ndarray, none_auc: np.ndarray,
                   full_auc: np.ndarray | None, tasks: Sequence[str],
                   full_name: str = "full") -> Protection:
     """The :class:`Protection` of the arm ``name`` from per-run AUCs (runs x tasks): its own,
-    ``none``'s and ``full``'s (None for ``full`` itself or when there is none; the arm called
-    ``full_name``); ``tasks`` names the columns. A pure function of the AUCs, so arms run in
-    separate comparisons of one plan (scripts/merge_compare.py) get the report's own
-    verdicts."""
+    the baseline's (``none_auc``: the stronger of ``none`` and the matched baseline) and
+    ``full``'s (None for ``full`` itself or when there is none; the arm called ``full_name``);
+    ``tasks`` names the columns. A pure function of the AUCs, so arms run in separate
+    comparisons of one plan (scripts/merge_compare.py) get the report's own verdicts."""
     seeds = min(len(auc), len(none_auc))
     enough = seeds >= MIN_SEEDS
     per_task = [_diff_or_point(auc[:, t:t + 1], none_auc[:, t:t + 1], enough)
@@ -226,16 +209,18 @@ def protection_of(name: str, auc: np.ndarray, none_auc: np.ndarray,
     return Protection(per_task, verdict, shown, gain, gain_verdict)
 
 
-def _protection(doc: _Doc, arms: dict[str, ArmResults], tasks: Sequence[str]) -> dict:
-    """The protection table (issue 18): :func:`protection_of` for every rule but ``none``,
-    with the gain over ``full`` beside it; its numbers, or {} without a ``none`` arm."""
-    base, full = _first_arm(arms, "none"), _first_arm(arms, "full")
-    if base is None:
+def _protection(doc: _Doc, arms: dict[str, ArmResults], tasks: Sequence[str],
+                baseline: str | None, skip: Sequence[str]) -> dict:
+    """The protection table: :func:`protection_of` for every arm but the baselines (``skip``),
+    against ``baseline`` (the stronger of ``none`` and the matched baseline), with the gain over
+    ``full`` beside it; its numbers, or {} without a ``none`` arm."""
+    if baseline is None:
         return {}
+    base, full = arms[baseline], _first_arm(arms, "full")
     names = [short_task(t, True) for t in tasks]
     rows, data = [], {}
     for a in arms.values():
-        if a is base:
+        if a.name in skip:
             continue
         other = None if full is None or a is full else full.auc
         p = protection_of(a.name, a.auc, base.auc, other, names,
@@ -247,10 +232,11 @@ def _protection(doc: _Doc, arms: dict[str, ArmResults], tasks: Sequence[str]) ->
         rows.append([a.name] + [_cell(d) for d in p.per_task] + [p.verdict, shown, gain])
         data[a.name] = p.as_json()
     if rows:
-        doc.table(["rule"] + [f"{i}: {n} - none" for i, n in enumerate(names)]
+        doc.table(["rule"] + [f"{i}: {n} - {baseline}" for i, n in enumerate(names)]
                   + ["protection", "tasks shown not hurt", "AUC - full's [95% CI]"], rows,
-                  f"protection: {PROTECT_TEXT} (margin {MARGIN}); beside it the rule's mean AUC "
-                  "minus full's, with the pairwise verdict")
+                  f"protection against {baseline} (the stronger of the baselines): "
+                  f"{PROTECT_TEXT} (margin {MARGIN}); beside it the rule's mean AUC minus "
+                  "full's, with the pairwise verdict")
     return data
 
 
@@ -273,14 +259,9 @@ def _plot_arms(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequen
                                          c.runs, (c.tasks[t],))
         _plot_curves(ax, per_task, short_task(tasks[t], True))
     fig.suptitle(doc.cap(title), fontsize=10)
-    fig.tight_layout()
-    path = root / FIG_DIR / f"{prefix}learning_curves.png"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    doc.figure(path, root, "evaluation return: mean over tasks (left) and per task, mean over "
-               f"seeds with 95% stratified bootstrap CI (no band with fewer than {MIN_SEEDS} "
-               "seeds)")
+    save_figure(doc, fig, root, f"{prefix}learning_curves.png",
+                "evaluation return: mean over tasks (left) and per task, mean over seeds with "
+                f"95% stratified bootstrap CI (no band with fewer than {MIN_SEEDS} seeds)")
 
 
 # --------------------------------------------------------------------------- the report
@@ -312,21 +293,24 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
     rows = []
     for a in arms.values():
         auc, fin = _ci(a.auc, a.enough_seeds), _ci(a.final, a.enough_seeds)
+        auc_iqm = _ci(a.auc, a.enough_seeds, agg.iqm)
         costs = [run_cost(r) for r in a.runs]
         ups = [c.updates_per_s for c in costs]
         warm = [c.warmup_s for c in costs]
         walls = [c.run_s for c in costs]
-        rows.append((a.name, a.n_seeds, _cell(auc), _cell(fin), _fmt(nanmean(ups), 0),
-                     _fmt(nanmean(warm), 1), _fmt(nanmean(walls), 0)))
+        rows.append((a.name, _seeds_cell(a), _cell(auc), _cell(auc_iqm), _cell(fin),
+                     _fmt(nanmean(ups), 0), _fmt(nanmean(warm), 1), _fmt(nanmean(walls), 0)))
         data["arms"][a.name] = {"seeds": [r.seed for r in a.runs], "auc": auc.__dict__,
+                                "auc_iqm": auc_iqm.__dict__,
                                 "final": fin.__dict__, "auc_per_run": a.auc,
                                 "final_per_run": a.final, "agent_updates_per_s": ups,
                                 "warmup_s": warm, "wall_time_s": walls,
                                 "repeats": [r.name for r in a.repeats]}
-    doc.table(("rule", "seeds", "AUC (whole run)", "final (last 20% of evals)",
+    doc.table(("rule", "seeds", "AUC (whole run)", "AUC, IQM", "final (last 20% of evals)",
                "agent-updates / s (steady)", "warm-up s (incl. compile)",
                "s per run (incl. start-up)"), rows,
-              "the rules: evaluation return, mean over tasks and seeds [95% CI]; cost: "
+              "the rules: evaluation return, mean over tasks and seeds [95% CI], and the "
+              "interquartile mean of the per-run, per-task AUCs [95% CI] (rliable's IQM); cost: "
               "agent-updates per second of training after the first window with updates, "
               "training time up to the end of that window, and the whole run with its process's "
               "start-up (the last two depend on the runs a worker ran before; docs/compare.md)")
@@ -337,17 +321,34 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
                                     for t in range(a.auc.shape[1])])
     doc.table(["rule"] + [f"{i}: {short_task(t, True)}" for i, t in enumerate(tasks)], per_task,
               "AUC per task [95% CI over seeds]")
+    aucs = {name: a.auc for name, a in arms.items()}
+    matched = matched_name(list(arms), _sharing_updates(plan))
+    alone = _alone(arms, aucs, matched)
     pairs = []
     data["pairs"] = {}
     for x, y in itertools.combinations(list(arms), 2):
         d, v = pair_of(arms[x].auc, arms[y].auc, x, y)
+        v = qualified(v, x, y, alone, matched)
         pairs.append((f"{x} - {y}", _cell(d), v))
         data["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": v}
     if pairs:
         doc.table(("pair", "AUC difference [95% CI]", "verdict"), pairs,
                   f"pairwise on the AUC: {COMPARE_VERDICT_TEXT} (margin {MARGIN}); not computed "
-                  f"with fewer than {MIN_SEEDS} seeds of either rule")
-    data["protection"] = _protection(doc, arms, tasks)
+                  f"with fewer than {MIN_SEEDS} seeds of either rule; a sharing rule's gain "
+                  "over none that as many own-data updates match is marked")
+    improvement, data["improvement"] = improvement_rows(aucs)
+    if improvement:
+        doc.table(("pair", "probability of improvement [95% CI]"), improvement,
+                  f"probability of improvement on the AUC: {IMPROVEMENT_TEXT}")
+    if alone:
+        header, rows, caption = alone_table(alone, matched)
+        doc.table(header, rows, caption)
+        data["alone"] = {name: a.as_json() for name, a in alone.items()}
+    baseline = stronger_baseline(aucs, matched) if "none" in arms else None
+    data["baseline"] = baseline
+    data["protection"] = _protection(doc, arms, tasks, baseline,
+                                     [n for n in ("none", matched) if n])
+    data["profiles"] = plot_profiles(doc, root, aucs, figure_prefix)
     weights = plot_weights(doc, root, arms, tasks, group_ids, figure_prefix)
     if weights:
         wrows = []
@@ -366,6 +367,33 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
                   "sharing weights over training (off-diagonal pairs)")
         data["weights"] = weights
     return data
+
+
+def _seeds_cell(a: ArmResults) -> str:
+    """The arm's number of seeds, and which they are where they are not 0 .. n-1."""
+    seeds = [r.seed for r in a.runs]
+    return str(len(seeds)) if seeds == list(range(len(seeds))) else \
+        f"{len(seeds)} ({', '.join(map(str, seeds))})"
+
+
+def _sharing_updates(plan: dict) -> int | None:
+    """The updates a sharing round makes per agent in the plan's base config
+    (``sharing_updates``), the ``M`` of its matched baseline; None where the base cannot be
+    read."""
+    try:
+        return config_from_dict(plan.get("base", {})).sharing_updates
+    except ValueError:
+        return None
+
+
+def _alone(arms: dict[str, ArmResults], aucs: dict[str, np.ndarray],
+           matched: str | None) -> dict[str, Alone]:
+    """Every sharing rule's :class:`~otshare.experiments.report.alone.Alone` (none without a
+    ``none`` arm)."""
+    if "none" not in arms:
+        return {}
+    return {name: alone_of(a.auc, aucs, matched) for name, a in arms.items()
+            if a.rule != "none"}
 
 
 def _title(plan: dict) -> str:
@@ -397,6 +425,32 @@ def learner_summary(base: dict) -> str:
     return learner.describe(learner.hyper(config))
 
 
+def _command_lines(plan: dict) -> list[str]:
+    """The header's commands: every invocation that trained into the folder, in order (one
+    line where there was one), so the seeds and rules shown are those the commands asked for."""
+    history = plan.get("invocations") or [{"command": plan.get("command", [])}]
+    texts = list(dict.fromkeys(" ".join(h.get("command") or []) for h in history))
+    if len(texts) == 1:
+        return [f"- command: `{texts[0]}`"]
+    return ["- commands, in the order they first ran:",
+            *[f"  {k}. `{t}`" for k, t in enumerate(texts, 1)]]
+
+
+def missing_runs(plan: dict, arms: dict[str, ArmResults], unfinished: Sequence[Run],
+                 failed: Sequence[dict]) -> list[str]:
+    """The planned runs (every arm x seed of the plan) that are neither finished nor reported
+    as unfinished or failed: deleted, or never trained (e.g. a command stopped before them).
+
+    >>> missing_runs({"arms": ["none"], "seeds": [0, 1]}, {}, [], [{"name": "none-s1"}])
+    ['none-s0']
+    """
+    prefix = "quick-" if plan.get("quick") else ""
+    present = {f"{prefix}{name}-s{r.seed}" for name, a in arms.items() for r in a.runs}
+    present |= {r.name for r in unfinished} | {o["name"] for o in failed}
+    return [f"{prefix}{arm}-s{seed}" for arm in plan.get("arms", [])
+            for seed in plan.get("seeds", []) if f"{prefix}{arm}-s{seed}" not in present]
+
+
 def build_compare_report(root: Path) -> Path:
     """Write ``compare.md`` and ``figures/`` of the comparison in ``root`` and its numbers into
     ``compare.json``; return the path of ``compare.md``."""
@@ -411,7 +465,7 @@ def build_compare_report(root: Path) -> Path:
         raise ValueError(f"{plan_path} is a comparison of {len(plan.get('tasks', []))} task(s); "
                          "a comparison needs at least 2 tasks (otshare compare refuses fewer "
                          "now): report its runs one by one with otshare report RUN_DIR")
-    arms, unfinished = load_arms(root, plan.get("arms", []))
+    arms, unfinished = load_arms(root, plan.get("arms", []), plan.get("base"))
     quick = bool(plan.get("quick"))
     doc = _Doc(quick)
     doc.add(f"# {_title(plan)}" + (" (QUICK: reduced seeds and steps)" if quick else ""), "")
@@ -431,7 +485,7 @@ def build_compare_report(root: Path) -> Path:
             f"- run {plan.get('first_started')} to {plan.get('finished')}, "
             f"{'-' if wall is None else f'{wall / 60:.1f} min'} (last invocation) on "
             f"{m.get('platform')}, {m.get('cpu_count')} CPUs, {plan.get('workers')} workers",
-            f"- command: `{' '.join(plan.get('command', []))}`", "")
+            *_command_lines(plan), "")
     failed = [o for o in plan.get("outcomes", []) if o.get("status") == "failed"]
     if failed:
         doc.add("**Failed runs** (not in the statistics):", "",
@@ -439,6 +493,11 @@ def build_compare_report(root: Path) -> Path:
     if unfinished:
         doc.add(f"{len(unfinished)} unfinished run(s) left out: "
                 + ", ".join(r.name for r in unfinished), "")
+    missing = missing_runs(plan, arms, unfinished, failed)
+    if missing:
+        doc.add(f"**Planned runs missing** ({len(missing)} of the plan's "
+                f"{len(plan.get('arms', [])) * len(plan.get('seeds', []))}, not in the "
+                "statistics; the same command trains them): " + ", ".join(missing), "")
     if not arms:
         doc.add("No finished runs yet.", "")
         data = {}

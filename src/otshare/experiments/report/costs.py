@@ -57,7 +57,8 @@ def run_cost(run: Run) -> RunCost:
         if not (math.isnan(step) or math.isnan(t)):
             wall[int(step)] = t
     share: dict[int, float] = {}
-    if cfg.get("sharing", "none") != "none":
+    # with share_update "mixed" the shared rows are in the receiver's one update: none extra
+    if cfg.get("sharing", "none") != "none" and cfg.get("share_update") != "mixed":
         for row in run.sharing:
             step, k = _f(row.get("agent_step")), _f(row.get("updates"))
             if not (math.isnan(step) or math.isnan(k)):

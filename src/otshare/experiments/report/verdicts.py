@@ -33,10 +33,21 @@ COMPARE_VERDICT_TEXT = (
 """The rule of a comparison's pairwise verdicts, in words (compare.md states it)."""
 
 PROTECT_TEXT = (
-    "per task, d = AUC(rule) - AUC(none) with its 95% CI over seeds; the rule hurts a task if the "
-    "CI lies wholly below -margin, and protects on the task set if it hurts no task; a task is "
-    "shown not hurt if its CI lies wholly above -margin")
-"""The protection verdict (issue 18), in words (compare.md states it)."""
+    "per task, d = AUC(rule) - AUC(baseline) with its 95% CI over seeds; the rule hurts a task if "
+    "the CI lies wholly below -margin; a task is shown not hurt if its CI lies wholly above "
+    "-margin; the rule protects only if every task is shown not hurt, and where it hurts none "
+    "but some are not shown either way the verdict says how many were")
+"""The protection verdict, in words (compare.md states it). No task shown hurt is not
+protection: with wide intervals nothing is shown either way."""
+
+ALONE_TEXT = (
+    "a sharing rule helps if the CI of its AUC minus none's and of its AUC minus the matched "
+    "baseline's (none with as many own-data updates per round as a sharing round makes) both lie "
+    "above 0; it is behind training alone if the CI of its difference with the stronger baseline "
+    "(the one with the higher mean AUC) lies below 0; it gains only by its extra updates if it "
+    "beats none but not the matched baseline; level with training alone if the CI of its "
+    "difference with the stronger baseline lies inside (-margin, margin); else inconclusive")
+"""The verdict of a sharing rule against training alone (:func:`against_alone`), in words."""
 
 VERDICT_TEXTS: dict[str, str] = {
     "greater": "claim A > B: d = A - B with its 95% CI; reproduced if CI low > 0; not reproduced "
@@ -94,20 +105,62 @@ def compare_pair(ci: agg.CI, a: str, b: str, margin: float = MARGIN) -> str:
     return "inconclusive"
 
 
+NOT_SHOWN_HURT = "no task shown hurt"
+"""The start of the protection verdict where no task is shown hurt and not every task is shown
+not hurt (:func:`protects`)."""
+
+
 def protects(per_task: Sequence[agg.CI], tasks: Sequence[str],
              margin: float = MARGIN) -> tuple[str, int]:
-    """The protection verdict (:data:`PROTECT_TEXT`) from the CIs of ``AUC(rule) - AUC(none)``,
-    one per task: ``"protects"`` or ``"hurts <tasks>"``, and how many tasks are shown not hurt
-    (CI low above ``-margin``).
+    """The protection verdict (:data:`PROTECT_TEXT`) from the CIs of ``AUC(rule) -
+    AUC(baseline)``, one per task: ``"hurts <tasks>"`` (some CI wholly below ``-margin``),
+    ``"protects"`` (every CI wholly above it) or ``"no task shown hurt (k of n shown not
+    hurt)"``; and how many tasks are shown not hurt.
 
+    >>> protects([agg.CI(0.0, -0.01, 0.1), agg.CI(0.1, 0.0, 0.2)], ["a", "b"])
+    ('protects', 2)
     >>> protects([agg.CI(0.0, -0.1, 0.1), agg.CI(0.1, 0.0, 0.2)], ["a", "b"])
-    ('protects', 1)
+    ('no task shown hurt (1 of 2 shown not hurt)', 1)
     >>> protects([agg.CI(-0.2, -0.3, -0.1), agg.CI(0.0, -0.01, 0.01)], ["a", "b"])
     ('hurts a', 1)
     """
     hurt = [t for ci, t in zip(per_task, tasks) if ci.high < -margin]
     shown = sum(ci.low > -margin for ci in per_task)
-    return ("hurts " + ", ".join(hurt) if hurt else "protects"), shown
+    if hurt:
+        return "hurts " + ", ".join(hurt), shown
+    if shown == len(per_task):
+        return "protects", shown
+    return f"{NOT_SHOWN_HURT} ({shown} of {len(per_task)} shown not hurt)", shown
+
+
+def against_alone(vs_none: agg.CI, vs_matched: agg.CI | None, matched_is_stronger: bool,
+                  margin: float = MARGIN) -> str:
+    """The verdict of a sharing rule against training alone (:data:`ALONE_TEXT`) from the CIs of
+    its AUC minus ``none``'s and minus the matched baseline's (None where the comparison has
+    none: the verdict then says that it was not checked): ``helps``, ``gains only by its extra
+    updates``, ``behind training alone``, ``level with training alone`` or ``inconclusive``.
+
+    >>> up, flat, down = agg.CI(0.1, 0.05, 0.15), agg.CI(0.0, -0.01, 0.01), agg.CI(-.1, -.2, -.05)
+    >>> against_alone(up, up, True), against_alone(up, flat, True), against_alone(up, down, True)
+    ('helps', 'gains only by its extra updates', 'behind training alone')
+    >>> against_alone(down, flat, False), against_alone(flat, up, False)
+    ('behind training alone', 'level with training alone')
+    >>> against_alone(up, None, False)
+    'helps (not checked against as many own-data updates)'
+    """
+    if vs_matched is None:
+        verdict = against_alone(vs_none, vs_none, False, margin)
+        return f"{verdict} (not checked against as many own-data updates)"
+    if vs_none.low > 0 and vs_matched.low > 0:
+        return "helps"
+    stronger = vs_matched if matched_is_stronger else vs_none
+    if stronger.high < 0:
+        return "behind training alone"
+    if vs_none.low > 0:
+        return "gains only by its extra updates"
+    if -margin < stronger.low and stronger.high < margin:
+        return "level with training alone"
+    return "inconclusive"
 
 
 def greater(ci: agg.CI, margin: float = MARGIN) -> str:
