@@ -27,7 +27,14 @@ Learners: ``ours:SETTING`` (an otshare learner setting, e.g. ``ours:dqn``, ``our
 trained by ``otshare.train.train`` with ``--sharing none``; ``ours:SETTING+FIELD=VALUE...``
 changes fields of the setting's hyper-parameters, e.g. ``ours:minigrid-dqn+count_bonus=0.01``); ``sb3-ppo`` (8 environments,
 256-step rollouts, SB3's other defaults); ``sb3-dqn`` (replay 100k, train every 4 steps, epsilon
-over 30% of the run, SB3's other defaults), the settings of issue 17's measurement.
+over 30% of the run, SB3's other defaults), the settings of issue 17's measurement;
+``zoo-ppo``: rl-baselines3-zoo's published MiniGrid PPO (:data:`ZOO_PPO`, from the release
+:data:`ZOO_VERSION`), with its own observation (``FlatObsWrapper``: the image and the mission
+string, not otshare's scaled image) and its ``VecNormalize``, evaluated on the same episodes
+with its frozen observation statistics; ``zoo-ppo-own``: the same runs evaluated as rl-zoo
+evaluates MiniGrid tasks, with sampled actions (its published scores are of that), whatever
+``--sampled`` says. The best of the SB3 rows (``PEERS``) on a task is the reference of the
+targets.
 
 Reported per (learner, task): the final return (mean of the last 20% of evaluations) and the
 AUC (mean over every evaluation), each the mean over seeds with a 95% bootstrap CI
@@ -54,7 +61,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from sac_update import result_header, write_result  # noqa: E402
 
 TASKS = ("MiniGrid-LavaGapS7-v0", "MiniGrid-RedBlueDoors-6x6-v0", "MiniGrid-MemoryS11-v0")
-LEARNERS = ("ours:dqn", "sb3-ppo", "sb3-dqn")
+LEARNERS = ("ours:dqn", "sb3-ppo", "sb3-dqn", "zoo-ppo")
+ZOO_LEARNERS = ("zoo-ppo", "zoo-ppo-own")
+"""rl-zoo's PPO evaluated as every learner here, and as rl-zoo evaluates MiniGrid (sampled)."""
+PEERS = ("sb3-ppo", "sb3-dqn", *ZOO_LEARNERS)
+"""The Stable-Baselines3 learners; the best of them on a task is the reference of a target."""
 MOONSHOT = {"MiniGrid-LavaGapS7-v0": 0.8, "MiniGrid-RedBlueDoors-6x6-v0": 0.5}
 FINAL_FRAC = 0.2
 STABLE_LEVEL, STABLE_FALL = 0.9, 0.3
@@ -153,13 +164,15 @@ def setting_of(spec: str):
 
 def run_ours(setting: str, task: str, seed: int, steps: int, every: int, episodes: int,
              greedy: bool) -> list[float]:
+    import dataclasses
+
     from otshare.config import TrainConfig
     from otshare.train import train
     from otshare.train.run_dir import read_rows
 
-    config = setting_of(setting).apply(TrainConfig(
+    config = dataclasses.replace(setting_of(setting).apply(TrainConfig(
         tasks=(task,), sharing="none", seed=seed, total_steps=steps, eval_every=every,
-        eval_episodes=episodes, eval_greedy=greedy))
+        eval_episodes=episodes)), eval_greedy=greedy)  # every learner evaluated alike
     with tempfile.TemporaryDirectory() as tmp:
         train(config, Path(tmp) / "run", progress=False)
         return [float(r["eval_return"]) for r in read_rows(Path(tmp) / "run" / "metrics.csv")]
@@ -171,23 +184,9 @@ def run_sb3(algo: str, task: str, seed: int, steps: int, every: int, episodes: i
     from stable_baselines3 import DQN, PPO
 
     torch.set_num_threads(1)  # one core per run, as a sweep worker (wall times comparable)
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
     curve: list[float] = []
-
-    class Evaluate(BaseCallback):
-        def __init__(self):
-            super().__init__()
-            self.next = every
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps >= self.next:
-                self.next += every
-                curve.append(evaluate(
-                    lambda o: self.model.predict(o, deterministic=greedy)[0], task, seed,
-                    episodes))
-            return True
 
     kwargs = {"policy_kwargs": {"net_arch": [64, 64]}, "seed": seed, "verbose": 0,
               "device": "cpu"}
@@ -198,8 +197,106 @@ def run_sb3(algo: str, task: str, seed: int, steps: int, every: int, episodes: i
         env = _flat_env(task)
         model = DQN("MlpPolicy", env, buffer_size=100_000, train_freq=4,
                     exploration_fraction=0.3, **kwargs)
-    model.learn(total_timesteps=steps, callback=Evaluate())
+    model.learn(total_timesteps=steps, callback=every_steps(every, lambda m: curve.append(
+        evaluate(lambda o: m.predict(o, deterministic=greedy)[0], task, seed, episodes))))
     return curve
+
+
+def every_steps(every: int, call):
+    """An SB3 callback that calls ``call(model)`` each time another ``every`` environment steps
+    have passed (the evaluation points of every SB3 learner here)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Every(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.next = every
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next:
+                self.next += every
+                call(self.model)
+            return True
+
+    return Every()
+
+
+ZOO_VERSION = "rl-zoo3 2.9.2"
+"""Where :data:`ZOO_PPO` comes from: ``rl_zoo3/hyperparams/ppo.yml`` of that release (PyPI)."""
+ZOO_PPO = {"n_envs": 8, "n_steps": 128, "batch_size": 64, "gae_lambda": 0.95, "gamma": 0.99,
+           "n_epochs": 10, "ent_coef": 0.0, "learning_rate": 2.5e-4, "clip_range": 0.2}
+"""rl-baselines3-zoo's published PPO for MiniGrid (``minigrid-defaults`` in
+``hyperparams/ppo.yml``, :data:`ZOO_VERSION`): 8 envs, ``MlpPolicy`` (SB3's 64x64 tanh actor and
+critic), ``minigrid.wrappers.FlatObsWrapper`` (the 7x7x3 image and the one-hot mission string,
+2835 inputs) and ``normalize: true`` (``VecNormalize`` of observations and rewards)."""
+ZOO_TASK_STEPS = {"MiniGrid-RedBlueDoors-6x6-v0": 512, "MiniGrid-FourRooms-v0": 512}
+"""Tasks whose entry in that file overrides ``n_steps`` (every other MiniGrid task named there
+takes ``minigrid-defaults`` as it is; a task the file does not name gets the defaults too)."""
+
+
+def zoo_settings(task: str) -> dict:
+    """rl-zoo's PPO settings for ``task`` (:data:`ZOO_PPO` with the task's override).
+
+    >>> zoo_settings("MiniGrid-RedBlueDoors-6x6-v0")["n_steps"], zoo_settings("MiniGrid-Unlock-v0")["n_steps"]
+    (512, 128)
+    """
+    return {**ZOO_PPO, "n_steps": ZOO_TASK_STEPS.get(task, ZOO_PPO["n_steps"])}
+
+
+def _zoo_env(task: str):
+    """The task as rl-zoo gives it to PPO: the stock id with ``FlatObsWrapper`` (the dict
+    observation, mission included), MiniGrid's own reward and horizon."""
+    import gymnasium as gym
+    from minigrid.wrappers import FlatObsWrapper
+
+    return FlatObsWrapper(gym.make(task))
+
+
+def evaluate_zoo(model, venv, task: str, seed: int, episodes: int, greedy: bool) -> float:
+    """Mean return over otshare's evaluation episodes (the seeds of :func:`evaluate`) of rl-zoo's
+    PPO: observations normalised with the training statistics, frozen (as rl-zoo's enjoy.py
+    loads them with ``training=False``), rewards as the task gives them; the greedy action, or a
+    sampled one (``greedy=False``: SB3's ``deterministic=False``)."""
+    from otshare.seeds import eval_seed
+
+    env, total = _zoo_env(task), 0.0
+    for e in range(episodes):
+        obs, _ = env.reset(seed=eval_seed(seed, 0, e))
+        done = False
+        while not done:
+            action, _ = model.predict(venv.normalize_obs(obs[None].astype(np.float32)),
+                                      deterministic=greedy)
+            obs, r, term, trunc, _ = env.step(int(action[0]))
+            total += float(r)
+            done = term or trunc
+    env.close()
+    return total / episodes
+
+
+def run_zoo(task: str, seed: int, steps: int, every: int, episodes: int) -> dict[str, list]:
+    """rl-zoo's published MiniGrid PPO (:func:`zoo_settings`) on ``task``, evaluated every
+    ``every`` steps on the same episodes as every learner here, both ways: ``{"greedy": curve,
+    "sampled": curve}``. rl-zoo's own evaluation of MiniGrid tasks is the sampled one (its
+    enjoy.py: ``stochastic = ... (is_atari or is_minigrid) and not args.deterministic``), and
+    its published scores are of that; ours are greedy."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    torch.set_num_threads(1)
+    hp = zoo_settings(task)
+    venv = VecNormalize(make_vec_env(lambda: _zoo_env(task), n_envs=hp.pop("n_envs"), seed=seed),
+                        gamma=hp["gamma"])
+    curves: dict[str, list] = {"greedy": [], "sampled": []}
+
+    def evaluate_both(model) -> None:
+        for mode, curve in curves.items():
+            curve.append(evaluate_zoo(model, venv, task, seed, episodes, mode == "greedy"))
+
+    model = PPO("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", **hp)
+    model.learn(total_timesteps=steps, callback=every_steps(every, evaluate_both))
+    return curves
 
 
 def cache_key(learner: str, task: str, seed: int, steps: int, every: int, episodes: int,
@@ -210,9 +307,14 @@ def cache_key(learner: str, task: str, seed: int, steps: int, every: int, episod
     detail = [learner, task, seed, steps, every, episodes, greedy]
     if learner.startswith("ours:"):
         setting = setting_of(learner.split(":", 1)[1])
-        detail.append(repr(setting))
+        # the learner and its hyper-parameters (the evaluation is its own field of the key)
+        detail.append(f"LearnerSetting(algo={setting.algo!r}, hp={setting.hp!r})")
+    elif learner in ZOO_LEARNERS:  # one run gives both evaluations: one key
+        detail = ["zoo-ppo", task, seed, steps, every, episodes,
+                  repr(sorted(zoo_settings(task).items()))]
     digest = hashlib.sha256(repr(detail).encode()).hexdigest()[:10]
-    return f"{learner.replace(':', '-')}_{task}_s{seed}_{steps}_{digest}.json"
+    name = "zoo-ppo" if learner in ZOO_LEARNERS else learner.replace(":", "-")
+    return f"{name}_{task}_s{seed}_{steps}_{digest}.json"
 
 
 def run_cached(cache: Path, learner: str, task: str, seed: int, steps: int, every: int,
@@ -221,22 +323,35 @@ def run_cached(cache: Path, learner: str, task: str, seed: int, steps: int, ever
     path = cache / cache_key(learner, task, seed, steps, every, episodes, greedy)
     if path.exists():
         record = json.loads(path.read_text())
-        return record["curve"], record["wall_s"]
+        return _curve_of(record, learner, greedy), record["wall_s"]
     t0 = time.perf_counter()
+    record = {"learner": learner, "task": task, "seed": seed, "steps": steps}
     if learner.startswith("ours:"):
-        curve = run_ours(learner.split(":", 1)[1], task, seed, steps, every, episodes, greedy)
+        record["curve"] = run_ours(learner.split(":", 1)[1], task, seed, steps, every, episodes,
+                                   greedy)
     elif learner in ("sb3-ppo", "sb3-dqn"):
-        curve = run_sb3(learner[4:], task, seed, steps, every, episodes, greedy)
+        record["curve"] = run_sb3(learner[4:], task, seed, steps, every, episodes, greedy)
+    elif learner in ZOO_LEARNERS:
+        record.update(learner="zoo-ppo", curves=run_zoo(task, seed, steps, every, episodes))
     else:
-        raise SystemExit(f"peer.py: unknown learner {learner!r}; give ours:SETTING, sb3-ppo or "
-                         "sb3-dqn")
-    wall = time.perf_counter() - t0
+        raise SystemExit(f"peer.py: unknown learner {learner!r}; give ours:SETTING, sb3-ppo, "
+                         f"sb3-dqn or {' or '.join(ZOO_LEARNERS)}")
+    record["wall_s"] = time.perf_counter() - t0
     cache.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"learner": learner, "task": task, "seed": seed, "steps": steps,
-                               "curve": curve, "wall_s": wall}) + "\n")
+    tmp.write_text(json.dumps(record) + "\n")
     tmp.replace(path)
-    return curve, wall
+    return _curve_of(record, learner, greedy), record["wall_s"]
+
+
+def _curve_of(record: dict, learner: str, greedy: bool) -> list[float]:
+    """The curve of ``learner`` in a cached run: its one curve, or for rl-zoo's PPO the greedy
+    or sampled one (``zoo-ppo``: as every learner, ``zoo-ppo-own``: rl-zoo's own, sampled)."""
+    if "curves" not in record:
+        return record["curve"]
+    if learner == "zoo-ppo-own":
+        return record["curves"]["sampled"]
+    return record["curves"]["greedy" if greedy else "sampled"]
 
 
 def _ci(per_seed: np.ndarray) -> dict:
@@ -339,7 +454,7 @@ def main() -> None:
     targets = []
     for task, by in results.items():
         ours = [k for k in by if k.startswith("ours:")]
-        peers = [k for k in by if k.startswith("sb3-")]
+        peers = [k for k in by if k in PEERS]
         if ours and peers:
             best = max(ours, key=lambda k: by[k]["final"]["estimate"])
             peer = max(peers, key=lambda k: by[k]["final"]["estimate"])
