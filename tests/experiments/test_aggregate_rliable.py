@@ -31,10 +31,13 @@ def test_probability_of_improvement_equals_rliables(shape):
 
 
 def test_performance_profile_equals_rliables():
-    x = np.random.default_rng(4).uniform(size=(5, 3))
+    rng = np.random.default_rng(4)
     taus = np.linspace(0.0, 1.0, 21)
-    profiles, _ = rliable.create_performance_profile({"x": x}, taus, reps=10)
-    np.testing.assert_allclose(agg.performance_profile(x, taus), profiles["x"], atol=1e-12)
+    # continuous scores, and scores on the thresholds' own grid (a score equal to tau is not
+    # above it)
+    for x in (rng.uniform(size=(5, 3)), rng.integers(0, 5, size=(5, 3)) / 4.0):
+        profiles, _ = rliable.create_performance_profile({"x": x}, taus, reps=10)
+        np.testing.assert_allclose(agg.performance_profile(x, taus), profiles["x"], atol=1e-12)
 
 
 def test_intervals_agree_with_rliables_within_the_bootstrap_noise():
