@@ -23,9 +23,7 @@ second plan's arms keep their names, the third's end in ``@8``).
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
-import re
 import sys
 from pathlib import Path
 
@@ -33,9 +31,8 @@ import numpy as np
 
 from otshare.experiments import aggregate as agg
 from otshare.experiments.report.common import N_BOOT
-from otshare.experiments.report.alone import alone_of, matched_name, qualified, stronger_baseline
-from otshare.experiments.report.compare import pair_of, protection_of
 from otshare.experiments.report.field import improvement_rows
+from otshare.experiments.report.judge import judge, sharing_updates_of
 from otshare.experiments.report.verdicts import MARGIN, MIN_SEEDS
 from otshare.train.progress import short_task
 
@@ -54,63 +51,38 @@ def _load(path: Path) -> dict:
     return plan
 
 
-def _differences(a, b, default, path: str) -> list[str]:
-    """Where settings ``a`` and ``b`` differ, as dotted paths. A setting that one of them lacks
-    (a later version added it) does not count if the other has it at ``default``, this
-    version's default: the older run had no such setting and behaved as its default does."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        default = default if isinstance(default, dict) else {}
-        out = []
-        for k in sorted(set(a) | set(b)):
-            if k not in a or k not in b:
-                if (a if k in a else b)[k] != default.get(k, object()):
-                    out.append(f"{path}{k}")
-            else:
-                out += _differences(a[k], b[k], default.get(k), f"{path}{k}.")
-        return out
-    return [] if a == b else [path.rstrip(".")]
-
-
 def same_plan(a: dict, b: dict) -> list[str]:
     """The settings in which plans ``a`` and ``b`` differ: tasks, groups, seeds and every train
     setting but the rule's own (``sharing``, ``share_reward``, ``seed``, :data:`IGNORED`)."""
     from otshare.config import TrainConfig
-    from otshare.experiments.comparison import config_json
+    from otshare.experiments.comparison import config_json, setting_differences
 
     diffs = [k for k in ("tasks", "groups", "seeds") if a.get(k) != b.get(k)]
     skip = IGNORED | {"sharing", "share_reward", "seed"}
     ba, bb = ({k: v for k, v in p.get("base", {}).items() if k not in skip} for p in (a, b))
-    return diffs + _differences(ba, bb, config_json(TrainConfig()), "base.")
+    return diffs + setting_differences(ba, bb, config_json(TrainConfig()), "base.")
 
 
-def merged_verdicts(aucs: dict[str, np.ndarray], tasks: list[str]) -> dict:
+def merged_verdicts(aucs: dict[str, np.ndarray], tasks: list[str],
+                    updates: int | None = None) -> dict:
     """Each arm's mean and IQM AUC [CI], every pair's difference, verdict and probability of
-    improvement, every sharing rule against training alone (``none`` and the matched ``none-Mx``
-    among the arms, if any), and the protection table (each rule's per-task AUC minus the
-    stronger baseline's), from ``aucs``: arm -> (seeds, tasks), the tasks named by ``tasks``;
-    the report's own functions (``pair_of``, ``alone_of``, ``qualified``, ``protection_of``)."""
-    out: dict = {"arms": {}, "iqm": {}, "pairs": {}, "improvement": {}, "alone": {},
-                 "protection": {}}
+    improvement, and the report's own verdicts (:func:`~otshare.experiments.report.judge.judge`:
+    every sharing rule against training alone, the stronger baseline, the protection table),
+    from ``aucs``: arm -> (seeds, tasks), the tasks named by ``tasks``; ``updates`` is a sharing
+    round's updates in the first plan (which ``none-Mx`` is the matched baseline)."""
+    verdicts = judge(aucs, tasks, updates)
+    out: dict = {"arms": {}, "iqm": {}}
     for name, a in aucs.items():
         out["arms"][name] = agg.bootstrap_ci(a, agg.mean, N_BOOT).__dict__
         out["iqm"][name] = agg.bootstrap_ci(a, agg.iqm, N_BOOT).__dict__
-    matched = matched_name(list(aucs))
-    sharing = [n for n in aucs if re.split(r"[+@-]", n)[0] != "none"]  # a suffix after - or @
-    alone = {n: alone_of(aucs[n], aucs, matched) for n in sharing} if "none" in aucs else {}
-    out["alone"] = {n: a.as_json() for n, a in alone.items()}
-    out["matched"] = matched
-    for x, y in itertools.combinations(aucs, 2):
-        d, v = pair_of(aucs[x], aucs[y], x, y)
-        out["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": qualified(v, x, y, alone,
-                                                                             matched)}
+    out["pairs"] = {pair: {"ci": d.__dict__, "verdict": v}
+                    for pair, (d, v) in verdicts.pairs.items()}
     _, out["improvement"] = improvement_rows(aucs)
-    if "none" in aucs:
-        baseline = stronger_baseline(aucs, matched)
-        out["baseline"] = baseline
-        for name in (n for n in aucs if n not in ("none", matched)):
-            full = aucs.get("full") if name != "full" else None
-            out["protection"][name] = protection_of(name, aucs[name], aucs[baseline], full,
-                                                    tasks).as_json()
+    out["alone"] = {n: a.as_json() for n, a in verdicts.alone.items()}
+    out["matched"] = verdicts.matched
+    if verdicts.baseline is not None:
+        out["baseline"] = verdicts.baseline
+    out["protection"] = {n: p.as_json() for n, p in verdicts.protection.items()}
     return out
 
 
@@ -156,7 +128,7 @@ def main(argv: list[str] | None = None) -> None:
                          f"at least {MIN_SEEDS}")
             aucs[name] = a
     tasks = [short_task(t, True) for t in plans[0]["tasks"]]
-    res = merged_verdicts(aucs, tasks)
+    res = merged_verdicts(aucs, tasks, sharing_updates_of(plans[0]))
     print("| rule | seeds | AUC (mean over tasks) [95% CI] | AUC, IQM [95% CI] |\n"
           "|---|---|---|---|")
     for name, ci in res["arms"].items():

@@ -22,7 +22,7 @@ import json
 import sys
 from pathlib import Path
 
-from otshare.experiments.report.verdicts import MARGIN
+from otshare.experiments.report.verdicts import MARGIN, NOT_SHOWN_HURT
 
 
 def suite_cells(merged: dict, margin: float = MARGIN) -> dict[str, dict]:
@@ -46,7 +46,8 @@ def suite_cells(merged: dict, margin: float = MARGIN) -> dict[str, dict]:
         else:
             p = merged["protection"][name]
             verdict, shown = p["verdict"], p["tasks_shown_not_hurt"]
-        hurts_none = not verdict.startswith("hurts")
+        # a verdict that was not computed (too few seeds) shows nothing: it meets nothing
+        hurts_none = verdict == "baseline" or verdict.startswith(("protects", NOT_SHOWN_HURT))
         gap = auc - best
         out[name] = {"verdict": verdict, "protects": verdict.startswith("protects"),
                      "hurts_none": hurts_none, "shown": shown, "tasks": n_tasks, "auc": auc,

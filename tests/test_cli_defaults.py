@@ -43,14 +43,15 @@ def test_other_tasks_get_sac_stable_with_the_reason_that_nothing_was_measured():
 @pytest.mark.parametrize("argv, sharing, n_step", [
     (["train", "--learner", "thesis"], "full", 1),  # the learner named, the rule recommended
     (["train", "--sharing", "ot"], "ot", 3),  # the rule named, the learner recommended
+    (["train", "--sharing", "none"], "none", 3),
     (["train", "--preset", "left-right"], "ot", 1),  # the thesis preset: Table 4.5 and ot
     (["train", "--preset", "tiny"], "ot", 1),
 ])
-def test_what_the_user_names_wins(argv, sharing, n_step):
-    config, _ = _defaults(*argv)
-    if "--sharing" not in argv:
-        assert config.sharing == sharing
-    assert config.sac.n_step == n_step
+def test_what_the_user_names_wins(argv, sharing, n_step, tmp_path):
+    saved = tmp_path / "c.json"
+    assert cli.main([*argv, "--save-config", str(saved)]) == 0
+    stored = json.loads(saved.read_text())
+    assert stored["sharing"] == sharing and stored["sac"]["n_step"] == n_step
 
 
 def test_a_learner_that_trains_alone_is_not_given_a_rule():

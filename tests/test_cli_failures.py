@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from otshare import checks
-from otshare.cli import main, raised_by_otshare
+from otshare.cli import main
 from otshare.config import TrainConfig, config_json
 
 TWO = ["--tasks", "OTShare/Room-Left-v0", "OTShare/Room-Right-v0"]
@@ -60,7 +60,7 @@ def test_a_failed_run_fails_the_command_and_is_named(tmp_path, otshare):
     assert "- commands, in the order they first ran:" in text
     assert "--seeds 2" in text and "--seeds 1" in text
     plan = json.loads((out / "compare.json").read_text())
-    assert [inv["seeds"] for inv in plan["invocations"]] == [[0, 1], [0]]
+    assert [inv["seeds"] for inv in plan["command_history"]] == [[0, 1], [0]]
 
 
 def test_the_report_names_planned_runs_that_are_missing(tmp_path, write_run):
@@ -70,7 +70,7 @@ def test_the_report_names_planned_runs_that_are_missing(tmp_path, write_run):
     (tmp_path / "compare.json").write_text(json.dumps(
         {"kind": "compare", "suite": None, "quick": False, "tasks": list(tasks), "groups": [],
          "arms": ["none"], "seeds": [0, 1, 2, 3], "base": {},
-         "invocations": [{"command": ["otshare", "compare", "--seeds", "4"]}]}))
+         "command_history": [{"command": ["otshare", "compare", "--seeds", "4"]}]}))
     for seed in (0, 1, 3):  # seed 2's folder was deleted
         cfg = checks.unchecked(TrainConfig, tasks=tasks, sharing="none", seed=seed,
                                total_steps=40)
@@ -126,17 +126,28 @@ def test_evaluate_on_a_damaged_checkpoint_is_one_line(tmp_path, otshare):
 
 
 # --------------------------------------------------------------------------- bugs and --debug
-def _bug(args):
-    np.stack([np.zeros(2), np.zeros(3)])  # a ValueError raised inside NumPy: a bug
+def _python_bug(args):
+    np.stack([np.zeros(2), np.zeros(3)])  # a ValueError from NumPy's Python code: a bug
 
 
-def test_a_bug_shows_its_traceback_and_says_it_is_one(monkeypatch, capsys):
+def _c_bug(args):
+    from collections import namedtuple
+
+    from otshare.train.round import mixed_batch
+
+    rows = namedtuple("B", "obs")
+    # shapes that do not fit: np.concatenate (C code, no frame of its own) raises in otshare's
+    mixed_batch(rows(np.zeros((2, 4))), rows(np.zeros((1, 3, 4))), np.ones((1, 2, 4)))
+
+
+@pytest.mark.parametrize("bug", [_python_bug, _c_bug])
+def test_a_bug_shows_its_traceback_and_says_it_is_one(bug, monkeypatch, capsys):
     from otshare import cli
 
-    monkeypatch.setitem(cli.RUNNERS, cli.Toy, _bug)
+    monkeypatch.setitem(cli.RUNNERS, cli.Toy, bug)
     assert main(["toy"]) == 1
     err = capsys.readouterr().err
-    assert "Traceback" in err and "all input arrays must have the same shape" in err
+    assert "Traceback" in err
     assert err.strip().splitlines()[-1].startswith("otshare: internal error (ValueError): this "
                                                    "is a bug in otshare")
 
@@ -156,17 +167,60 @@ def test_a_users_mistake_is_one_line_and_debug_shows_its_traceback(capsys, monke
     assert not (tmp_path / "never").exists()
 
 
-def test_only_otshares_own_value_errors_are_mistakes():
+def test_otshares_checks_raise_user_errors_that_are_value_errors():
     from otshare.config import parse_task
+    from otshare.errors import UserError
 
-    with pytest.raises(ValueError) as ours:
+    with pytest.raises(UserError) as ours:
         parse_task(":x")
+    assert isinstance(ours.value, ValueError)  # the library's contract: ValueError naming it
     with pytest.raises(ValueError) as numpys:
         np.stack([np.zeros(2), np.zeros(3)])
-    assert raised_by_otshare(ours.value) and not raised_by_otshare(numpys.value)
+    assert not isinstance(numpys.value, UserError)
+
+
+def test_a_task_that_refuses_its_arguments_is_one_line(tmp_path, otshare):
+    out = tmp_path / "run"
+    proc = otshare("train", "--tasks", "MiniGrid-Empty-5x5-v0:size=2",
+                   "MiniGrid-Empty-Random-5x5-v0", "--out", str(out))
+    one_line(proc, "task 'MiniGrid-Empty-5x5-v0' refuses the arguments size=2 (AssertionError)")
+    assert not out.exists()
 
 
 def test_the_debug_flag_is_not_passed_on(tmp_path):
     saved = tmp_path / "c.json"
     assert main(["train", "--debug", "--save-config", str(saved)]) == 0  # tyro never sees it
     assert json.loads(saved.read_text())["tasks"]
+
+
+def test_a_folder_of_other_settings_names_them_and_the_flags_that_continue_it(tmp_path,
+                                                                              otshare):
+    from otshare.agents.settings import learner_setting
+
+    out = tmp_path / "cmp"
+    out.mkdir()
+    base = learner_setting("sac-stable").apply(TrainConfig(
+        tasks=("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"), total_steps=2000,
+        eval_every=40, eval_episodes=1, eval_greedy=True))
+    (out / "compare.json").write_text(json.dumps(
+        {"kind": "compare", "tasks": list(base.tasks), "groups": [], "arms": ["none"],
+         "seeds": [0], "base": config_json(base), "quick": False}))
+    proc = otshare("compare", *TWO, "--total-steps", "2000", "--eval-every", "40",
+                   "--eval-episodes", "1", "--rules", "none", "--out", str(out))
+    one_line(proc, "holds a comparison with other settings (eval_greedy)")
+    assert "to continue it, add --eval-greedy" in proc.stderr
+
+
+def test_report_refuses_a_folder_in_use(tmp_path, otshare):
+    """`otshare report` rewrites compare.json's numbers: not while a compare trains into it."""
+    from otshare.experiments.comparison import folder_lock
+
+    out = tmp_path / "cmp"
+    out.mkdir()
+    (out / "compare.json").write_text(json.dumps(
+        {"kind": "compare", "tasks": ["A-v0", "B-v0"], "arms": ["none"], "seeds": [0]}))
+    with folder_lock(out):
+        proc = otshare("report", str(out))
+    one_line(proc, f"{out} is in use")
+    assert not (out / "compare.md").exists()
+    assert otshare("report", str(out)).returncode == 0 and (out / "compare.md").is_file()

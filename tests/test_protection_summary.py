@@ -33,6 +33,9 @@ def test_a_rule_meets_the_moonshot_only_if_it_hurts_no_task_and_is_near_the_best
     assert cells["full"]["meets"] and not cells["none"]["meets"]  # none 0.10 behind full
     # no task shown hurt meets the target as it was set, but it is not protection
     assert cells["unshown"]["meets"] and not cells["unshown"]["protects"]
+    few = summary.suite_cells(_merged({"none": 0.7, "ot": 0.8},
+                                      {"ot": "not computed (2 seeds; a verdict needs at least 3)"}))
+    assert not few["ot"]["meets"] and not few["ot"]["hurts_none"]  # nothing was shown
 
 
 def test_the_matched_baseline_is_a_baseline_and_can_be_the_best():

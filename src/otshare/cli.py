@@ -3,8 +3,9 @@
 Sub-commands are plain functions whose docstrings are their ``--help`` (parsed by tyro). How a
 command ends:
 
-* a user mistake ends in one line, ``otshare: error: ...``, and exit status 2: a ``ValueError``
-  that otshare raises itself (its checks name the value and the fix), an ``OSError`` (a missing,
+* a user mistake ends in one line, ``otshare: error: ...``, and exit status 2: a
+  :class:`~otshare.errors.UserError` (otshare's checks: they name the value and the fix), an
+  ``OSError`` (a missing,
   unreadable or damaged file; a folder that cannot be written), a JAX platform that cannot
   start (:func:`otshare.train.platform.check_platform`); parse errors (unknown option, wrong type) are tyro's own message, also exit status 2;
 * runs of a comparison that failed: the report of the others, then one line naming the failed
@@ -31,6 +32,7 @@ import tyro
 from otshare import __version__, checks
 from otshare.agents.registry import LEARNERS
 from otshare.config import TrainConfig
+from otshare.errors import UserError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,7 +126,7 @@ def run_train(args: Train, default: TrainConfig) -> None:
 
     if args.resume is not None:
         if args.config != default or args.out or args.preset or args.config_file or args.learner:
-            raise ValueError("--resume continues a run with its saved config: drop the other flags")
+            raise UserError("--resume continues a run with its saved config: drop the other flags")
         status = run_status(args.resume)
         if status.finished:
             print(f"{args.resume} is finished already ({status.total} agent steps per task); "
@@ -138,7 +140,7 @@ def run_train(args: Train, default: TrainConfig) -> None:
     _warn(args.config.warnings())
     if args.save_config is not None:
         if args.save_config.is_dir():
-            raise ValueError(f"--save-config {args.save_config} is a directory; give a file path")
+            raise UserError(f"--save-config {args.save_config} is a directory; give a file path")
         save_config(args.config, args.save_config)
         print(f"config written to {args.save_config}")
         return
@@ -271,8 +273,13 @@ class Report:
 
 
 def run_report(args: Report) -> None:
+    from otshare.experiments.comparison import COMPARE_FILE, folder_lock
     from otshare.experiments.report import build_report
 
+    if (Path(args.path) / COMPARE_FILE).is_file():  # not while a compare writes the same record
+        with folder_lock(args.path):
+            print(f"report: {build_report(args.path)}")
+        return
     print(f"report: {build_report(args.path)}")
 
 
@@ -339,7 +346,7 @@ def run_compare(args: Compare, default: TrainConfig) -> None:
     config = _as(TrainConfig, args.config)
     seeds = args.seeds
     if seeds < 1:
-        raise ValueError(f"--seeds must be >= 1, got {seeds}")
+        raise UserError(f"--seeds must be >= 1, got {seeds}")
     if args.quick:
         config, seeds = quick_config(config, seeds)
     _warn([w for w in config.warnings() if not w.startswith("one task")])
@@ -428,13 +435,20 @@ _DEFAULT_NOTE: list[str] = []
 
 
 def _tasks_in(argv: list[str]) -> list[str]:
-    """The values of the last ``--tasks`` in ``argv`` (the words after it up to the next flag;
-    the last one wins, as in the parser)."""
-    if "--tasks" not in argv:
+    """The values of the last ``--tasks`` in ``argv``: the words after it up to the next flag,
+    with ``--tasks=ID`` giving the first (the last one wins, as in the parser).
+
+    >>> _tasks_in(["train", "--tasks", "A", "B", "--seed", "1"]), _tasks_in(["--tasks=A", "B"])
+    (['A', 'B'], ['A', 'B'])
+    """
+    starts = [k for k, a in enumerate(argv) if a == "--tasks" or a.startswith("--tasks=")]
+    if not starts:
         return []
-    rest = argv[len(argv) - argv[::-1].index("--tasks"):]
+    flag = argv[starts[-1]]
+    rest = argv[starts[-1] + 1:]
     end = next((k for k, a in enumerate(rest) if a.startswith("--")), len(rest))
-    return rest[:end]
+    first = [flag.split("=", 1)[1]] if "=" in flag else []
+    return first + rest[:end]
 
 
 def _recommended(argv: list[str], default: TrainConfig, command: str,
@@ -483,13 +497,13 @@ def _train_default(argv: list[str]) -> TrainConfig:
         given = [f for f in ("--sharing", "--share-reward", "--seed") if f in argv
                  or any(a.startswith(f + "=") for a in argv)]
         if given:
-            raise ValueError(f"compare sets {', '.join(given)} per run: use --rules, "
+            raise UserError(f"compare sets {', '.join(given)} per run: use --rules, "
                              "--share-rewards and --seeds instead")
         if suite is None and "--tasks" not in argv and not {"-h", "--help"} & set(argv):
-            raise ValueError("compare needs the tasks: give --tasks ID ... or --suite NAME "
+            raise UserError("compare needs the tasks: give --tasks ID ... or --suite NAME "
                              f"({', '.join(registry.names('suite'))})")
     if config_file and preset:
-        raise ValueError("--preset and --config-file both give the defaults; give one of them")
+        raise UserError("--preset and --config-file both give the defaults; give one of them")
     if config_file:
         default = load_config(Path(config_file))
     elif preset and command == "train":
@@ -524,18 +538,6 @@ DEBUG_FLAG = "--debug"
 DEBUG_ENV = "OTSHARE_DEBUG"
 
 
-def raised_by_otshare(err: BaseException) -> bool:
-    """Whether otshare's own code raised ``err`` (the innermost frame of its traceback is in
-    the package): a check that names a user's mistake, not an error from inside a library."""
-    tb = err.__traceback__
-    if tb is None:
-        return False
-    while tb.tb_next is not None:
-        tb = tb.tb_next
-    package = Path(__file__).resolve().parent
-    return Path(tb.tb_frame.f_code.co_filename).resolve().is_relative_to(package)
-
-
 def main(argv: list[str] | None = None) -> int:
     """The command line's work (:func:`otshare.entry.main` is the console script, which
     imports this module)."""
@@ -565,7 +567,7 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(err, RunsFailed):
             print(f"otshare: error: {err}", file=sys.stderr)
             return 1
-        if isinstance(err, OSError) or (isinstance(err, ValueError) and raised_by_otshare(err)):
+        if isinstance(err, (UserError, OSError)):
             print(f"otshare: error: {err}", file=sys.stderr)
             return 2
         import traceback

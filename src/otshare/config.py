@@ -15,6 +15,7 @@ from typing import Any, Literal
 from otshare import checks
 from otshare.agents.config import DQNConfig, PPOConfig, SACConfig, updates_due
 from otshare.agents.registry import LEARNERS
+from otshare.errors import UserError
 from otshare.sharing import RULES, OTConfig
 from otshare.sharing.labels import REWARD_LABELS
 from otshare.sharing.rules import RULES, AlignConfig, CDSConfig
@@ -54,12 +55,12 @@ def parse_task(text: str) -> TaskSpec:
     """
     env_id, _, rest = text.partition(":")
     if not env_id:
-        raise ValueError(f"task {text!r} has no id: write ID or ID:key=value,key=value")
+        raise UserError(f"task {text!r} has no id: write ID or ID:key=value,key=value")
     kwargs = []
     for item in filter(None, rest.split(",")):
         key, eq, value = item.partition("=")
         if not eq or not key.strip():
-            raise ValueError(
+            raise UserError(
                 f"task {text!r}: keyword argument {item!r} is not key=value "
                 "(write ID:key=value,key=value)"
             )
@@ -72,15 +73,15 @@ def _task_ref(ref: str, tasks: tuple[str, ...], group: str) -> int:
     if ref.isdigit():
         i = int(ref)
         if i >= len(tasks):
-            raise ValueError(f"group {group!r} names task {i}, but the run has tasks 0.."
+            raise UserError(f"group {group!r} names task {i}, but the run has tasks 0.."
                              f"{len(tasks) - 1} only")
         return i
     hits = [i for i, t in enumerate(tasks) if t == ref]
     if not hits:
-        raise ValueError(f"group {group!r} names task {ref!r}, which is not in --tasks; name "
+        raise UserError(f"group {group!r} names task {ref!r}, which is not in --tasks; name "
                          "a task by its index (0, 1, ...) or exactly as written in --tasks")
     if len(hits) > 1:
-        raise ValueError(f"group {group!r}: task {ref!r} appears {len(hits)} times in --tasks; "
+        raise UserError(f"group {group!r}: task {ref!r} appears {len(hits)} times in --tasks; "
                          "name it by its index")
     return hits[0]
 
@@ -96,14 +97,14 @@ def parse_groups(groups: tuple[str, ...], tasks: tuple[str, ...]) -> tuple[int, 
     for g, group in enumerate(groups):
         refs = str(group).split("+")
         if not any(r.strip() for r in refs):
-            raise ValueError(f"group {group!r} is empty; write tasks joined by +, e.g. 0+1")
+            raise UserError(f"group {group!r} is empty; write tasks joined by +, e.g. 0+1")
         if not all(r.strip() for r in refs):
-            raise ValueError(f"group {group!r} has an empty entry (a + with no task beside it); "
+            raise UserError(f"group {group!r} has an empty entry (a + with no task beside it); "
                              "write tasks joined by +, e.g. 0+1")
         for ref in refs:
             i = _task_ref(ref, tasks, group)
             if i in ids:
-                raise ValueError(f"task {tasks[i]!r} (index {i}) is in two groups; a task "
+                raise UserError(f"task {tasks[i]!r} (index {i}) is in two groups; a task "
                                  "belongs to one group")
             ids[i] = g
     nxt = len(groups)
@@ -162,52 +163,52 @@ class TrainConfig:
         if not checks.active():  # parsing the command line: checked once parsed
             return
         if not self.tasks:
-            raise ValueError("tasks is empty: give at least one task id with --tasks")
+            raise UserError("tasks is empty: give at least one task id with --tasks")
         for t in self.tasks:
             parse_task(t)
         twice = sorted({t for t in self.tasks if self.tasks.count(t) > 1})
         if twice:
             env_id = parse_task(twice[0]).env_id
-            raise ValueError(
+            raise UserError(
                 f"task {twice[0]!r} is listed more than once: the record files and reports tell "
                 "tasks apart by how they are written, so two agents' rows would mix; list each "
                 "task once (for two agents on one task, write the second with an argument that "
                 f"leaves it unchanged, e.g. {env_id}:max_episode_steps=N with its own horizon N)")
         if self.sharing not in RULES:
-            raise ValueError(f"sharing must be one of {', '.join(RULES)}; got {self.sharing!r}")
+            raise UserError(f"sharing must be one of {', '.join(RULES)}; got {self.sharing!r}")
         if self.algo not in LEARNERS:
-            raise ValueError(f"algo must be one of {', '.join(LEARNERS)}; got {self.algo!r}")
+            raise UserError(f"algo must be one of {', '.join(LEARNERS)}; got {self.algo!r}")
         if self.total_steps < len(self.tasks):
-            raise ValueError(
+            raise UserError(
                 f"total_steps must be at least the number of tasks ({len(self.tasks)}), "
                 f"got {self.total_steps}"
             )
         if self.eval_every < 1:
-            raise ValueError(f"eval_every must be >= 1, got {self.eval_every}")
+            raise UserError(f"eval_every must be >= 1, got {self.eval_every}")
         if self.eval_episodes < 1:
-            raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
+            raise UserError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
         if self.share_with not in ("random", "all"):
-            raise ValueError(f"share_with must be random or all; got {self.share_with!r}")
+            raise UserError(f"share_with must be random or all; got {self.share_with!r}")
         if self.share_update not in ("separate", "mixed"):
-            raise ValueError(f"share_update must be separate or mixed; got {self.share_update!r}")
+            raise UserError(f"share_update must be separate or mixed; got {self.share_update!r}")
         if self.share_reward not in REWARD_LABELS:
-            raise ValueError(
+            raise UserError(
                 f"share_reward must be one of {', '.join(REWARD_LABELS)}; got {self.share_reward!r}")
         parse_groups(self.groups, self.tasks)  # raises on a bad group
         learner = LEARNERS[self.algo]
         hp = learner.hyper(self)
         if self.share_reward == "relabel" and learner.shares and hp.n_step > 1:
-            raise ValueError(
+            raise UserError(
                 f"share_reward=relabel needs one-step targets (--{self.algo}.n-step 1): an "
                 "n-step return stored for the source task cannot be relabelled step by step")
         if not learner.shares and self.sharing != "none":
-            raise ValueError(
+            raise UserError(
                 f"{self.algo} trains each task alone and shares nothing: give --sharing none "
                 f"(or a learner that shares: {', '.join(k for k, v in LEARNERS.items() if v.shares)})")
         # the trainer's own count of the updates a run makes (agents.config.updates_due)
         every = hp.update_frequency if learner.shares else 1
         if learner.shares and updates_due(hp, 0, self.agent_steps) == 0:
-            raise ValueError(
+            raise UserError(
                 f"no update would happen: {self.algo}'s learning_starts ({hp.learning_starts} "
                 f"random steps first, then an update every {every}) is past the steps of each "
                 f"task ({self.agent_steps} = total_steps {self.total_steps} // {len(self.tasks)} "
@@ -216,18 +217,18 @@ class TrainConfig:
             for name, steps in (("total_steps // tasks", self.agent_steps),
                                 ("eval_every", self.eval_every)):
                 if steps % hp.num_envs:
-                    raise ValueError(
+                    raise UserError(
                         f"{name} ({steps}) must be a multiple of {self.algo}'s num_envs "
                         f"({hp.num_envs}): each round steps every env of each task once; "
                         f"change --total-steps, --eval-every or --{self.algo}.num-envs")
         if (learner.shares and self.share_update == "mixed"
                 and hp.batch_size < 1 + self.partners):
-            raise ValueError(
+            raise UserError(
                 f"share_update=mixed splits each batch between the receiver and its "
                 f"{self.partners} partner(s): {self.algo}'s batch_size ({hp.batch_size}) must be "
                 f"at least {1 + self.partners}; raise --{self.algo}.batch-size")
         if self.sharing == "oracle" and not self.groups:
-            raise ValueError(
+            raise UserError(
                 "the oracle rule needs declared groups: give --groups (e.g. --groups 0+1 2+3) "
                 "or a --suite that declares them")
 
@@ -310,8 +311,8 @@ REMOVED_KEYS = {"SACConfig": {"total_timesteps"}, "PPOConfig": {"total_timesteps
 ``total_steps``, its one source)."""
 
 
-def _type_error(where: str, name: str, value: Any, want: str) -> ValueError:
-    return ValueError(f"{where}: {name} must be {want}, got {value!r}")
+def _type_error(where: str, name: str, value: Any, want: str) -> UserError:
+    return UserError(f"{where}: {name} must be {want}, got {value!r}")
 
 
 def _checked(where: str, name: str, value: Any, default: Any) -> Any:
@@ -344,13 +345,13 @@ def _checked(where: str, name: str, value: Any, default: Any) -> Any:
 
 def _build(cls, data: Any, where: str = "config"):
     if not isinstance(data, dict):
-        raise ValueError(f"{where} must be a JSON object of {cls.__name__} fields (as written by "
+        raise UserError(f"{where} must be a JSON object of {cls.__name__} fields (as written by "
                          f"--save-config), got a {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     data = {k: v for k, v in data.items() if k not in REMOVED_KEYS.get(cls.__name__, ())}
     unknown = set(data) - set(fields)
     if unknown:
-        raise ValueError(f"{where}: unknown {cls.__name__} keys {', '.join(sorted(map(str, unknown)))}; "
+        raise UserError(f"{where}: unknown {cls.__name__} keys {', '.join(sorted(map(str, unknown)))}; "
                          f"known: {', '.join(fields)}")
     defaults = cls() if cls is not TrainConfig else TrainConfig()
     kwargs = {}
@@ -367,7 +368,7 @@ def _build(cls, data: Any, where: str = "config"):
     except ValueError as err:
         if str(err).startswith(where):
             raise
-        raise ValueError(f"{where}: {err}") from None
+        raise UserError(f"{where}: {err}") from None
 
 
 def config_from_dict(data: dict, where: str = "config") -> TrainConfig:
@@ -387,9 +388,9 @@ def load_config(path: Path) -> TrainConfig:
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as err:
-        raise ValueError(f"config file {path} is not valid JSON ({err}); write it with "
+        raise UserError(f"config file {path} is not valid JSON ({err}); write it with "
                          "--save-config, or give an earlier run's config.json") from None
     except (OSError, UnicodeDecodeError) as err:
-        raise ValueError(f"config file {path} cannot be read: {err}") from None
+        raise UserError(f"config file {path} cannot be read: {err}") from None
     return config_from_dict(data, f"config file {path}")
 

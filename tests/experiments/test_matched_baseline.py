@@ -69,10 +69,13 @@ TASKS = ("A-v0", "B-v0")
 SEEDS = range(5)
 
 
-def _comparison(tmp_path, write_run, levels: dict[str, float]):
-    """A comparison of hand-made runs: each arm's return is ``levels[arm] + 0.01 * seed`` at
-    every evaluation of both tasks; ``none-2x`` is none with twice the base's updates."""
-    base = checks.unchecked(TrainConfig, tasks=TASKS, total_steps=200)
+def _comparison(tmp_path, write_run, levels: dict[str, float], noise: dict | None = None,
+                **base_kw):
+    """A comparison of hand-made runs: each arm's return is ``levels[arm] + noise[arm] * s``
+    (``noise`` 0.01 unless given) at every evaluation of both tasks for seed ``s``; ``none-2x``
+    is none with twice the base's updates."""
+    noise = {arm: 0.01 for arm in levels} | (noise or {})
+    base = checks.unchecked(TrainConfig, tasks=TASKS, total_steps=200, **base_kw)
     (tmp_path / "compare.json").write_text(json.dumps(
         {"kind": "compare", "suite": None, "quick": False, "tasks": list(TASKS), "groups": [],
          "arms": list(levels), "seeds": list(SEEDS), "base": checks_free(base)}))
@@ -82,9 +85,9 @@ def _comparison(tmp_path, write_run, levels: dict[str, float]):
             type(base.sac), gradient_steps=2)
         for seed in SEEDS:
             cfg = checks.unchecked(TrainConfig, tasks=TASKS, sharing=rule, seed=seed,
-                                   total_steps=200, sac=sac)
+                                   total_steps=200, sac=sac, **base_kw)
             metrics = [{"task": t, "task_index": i, "agent_step": s, "total_step": 2 * s,
-                        "eval_return": level + 0.01 * seed, "wall_time_s": 1.0}
+                        "eval_return": level + noise[arm] * seed, "wall_time_s": 1.0}
                        for s in (25, 50, 75, 100) for i, t in enumerate(TASKS)]
             write_run(tmp_path / "runs" / f"{arm}-s{seed}", cfg, metrics, sharing=[])
     text = build_compare_report(tmp_path).read_text()
@@ -108,6 +111,33 @@ def test_a_gain_beyond_both_baselines_is_help(tmp_path, write_run):
     assert res["alone"]["full"]["verdict"] == "helps"
     assert res["pairs"]["none - full"]["verdict"] == "full > none"
     assert res["baseline"] == "none"  # the extra updates hurt: none is the stronger
+
+
+def test_above_the_stronger_none_is_help_though_a_noisy_weaker_matched_baseline_is_not_beaten(
+        tmp_path, write_run):
+    """The extra updates do worse and their seeds spread widely: the rule is judged against
+    none, the stronger baseline, and its gain over none is not rewritten as extra updates."""
+    _, res = _comparison(tmp_path, write_run, {"none": 0.5, "none-2x": 0.0, "full": 0.55},
+                         noise={"none": 0.0, "full": 0.0, "none-2x": 0.22})
+    assert res["alone"]["full"]["stronger_baseline"] == "none"
+    assert res["alone"]["full"]["vs_matched"]["low"] < 0  # not shown above none-2x
+    assert res["alone"]["full"]["verdict"] == "helps"
+    assert res["pairs"]["none - full"]["verdict"] == "full > none"
+
+
+def test_with_mixed_updates_none_is_the_matched_baseline(tmp_path, write_run):
+    text, res = _comparison(tmp_path, write_run, {"none": 0.3, "full": 0.6},
+                            share_update="mixed")
+    assert res["alone"]["full"]["verdict"] == "helps"  # nothing left unchecked
+    assert "so none is the matched baseline" in text and "no matched baseline was run" not in text
+
+
+def test_the_pair_and_alone_tables_give_one_interval_per_difference(tmp_path, write_run):
+    _, res = _comparison(tmp_path, write_run, {"none": 0.3, "none-2x": 0.5, "full": 0.45},
+                         noise={"full": 0.05})
+    pair, alone = res["pairs"]["none - full"]["ci"], res["alone"]["full"]["vs_none"]
+    assert (alone["estimate"], alone["low"], alone["high"]) == pytest.approx(
+        (-pair["estimate"], -pair["high"], -pair["low"]))
 
 
 def test_below_the_stronger_baseline_is_behind_training_alone(tmp_path, write_run):

@@ -8,6 +8,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from otshare.errors import UserError
+
 __all__ = ["Batch", "check_batch"]
 
 
@@ -52,8 +54,8 @@ def check_batch(batch: Batch, weight: jax.Array, spec) -> jax.Array:
     for name, shape in expected.items():
         got = tuple(getattr(batch, name).shape)
         if b < 0 or got != shape:
-            raise ValueError(f"batch.{name} must have shape {shape} (B={b}), got {got}")
+            raise UserError(f"batch.{name} must have shape {shape} (B={b}), got {got}")
     weight = jnp.asarray(weight, jnp.float32)
     if weight.shape not in ((), (b,)):
-        raise ValueError(f"weight must be a scalar or have shape ({b},), got {weight.shape}")
+        raise UserError(f"weight must be a scalar or have shape ({b},), got {weight.shape}")
     return jnp.broadcast_to(weight, (b,))

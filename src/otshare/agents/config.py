@@ -11,6 +11,7 @@ import math
 from typing import Literal
 
 from otshare import checks
+from otshare.errors import UserError
 
 __all__ = ["ActorQ", "DQNConfig", "Encoder", "PPOConfig", "SACConfig", "updates_due"]
 
@@ -45,40 +46,40 @@ def updates_due(hp, before: int, after: int) -> int:
 def _positive(cfg, names: tuple[str, ...]) -> None:
     for name in names:
         if not getattr(cfg, name) > 0:
-            raise ValueError(f"{type(cfg).__name__}.{name} must be > 0, got {getattr(cfg, name)!r}")
+            raise UserError(f"{type(cfg).__name__}.{name} must be > 0, got {getattr(cfg, name)!r}")
 
 
 def _unit(cfg, names: tuple[str, ...]) -> None:
     for name in names:
         if not 0.0 <= getattr(cfg, name) <= 1.0:
-            raise ValueError(f"{type(cfg).__name__}.{name} must be in [0, 1], got "
+            raise UserError(f"{type(cfg).__name__}.{name} must be in [0, 1], got "
                              f"{getattr(cfg, name)}")
 
 
 def _network(cfg) -> None:
     name = type(cfg).__name__
     if cfg.encoder not in ("flat", "conv"):
-        raise ValueError(f"{name}.encoder must be 'flat' or 'conv', got {cfg.encoder!r}")
+        raise UserError(f"{name}.encoder must be 'flat' or 'conv', got {cfg.encoder!r}")
     if not cfg.hidden_sizes or any(h <= 0 for h in cfg.hidden_sizes):
-        raise ValueError(f"{name}.hidden_sizes must be positive widths, got {cfg.hidden_sizes}")
+        raise UserError(f"{name}.hidden_sizes must be positive widths, got {cfg.hidden_sizes}")
 
 
 def _replay(cfg) -> None:
     """The checks of a replay learner's replay settings (after :func:`_positive`)."""
     name = type(cfg).__name__
     if cfg.buffer_size < cfg.n_step:
-        raise ValueError(f"{name}.buffer_size ({cfg.buffer_size}) must be >= n_step "
+        raise UserError(f"{name}.buffer_size ({cfg.buffer_size}) must be >= n_step "
                          f"({cfg.n_step}): an n-step row is extended for n - 1 steps")
     if cfg.buffer_size < cfg.n_step * cfg.num_envs:
-        raise ValueError(f"{name}.buffer_size ({cfg.buffer_size}) must be >= n_step * num_envs "
+        raise UserError(f"{name}.buffer_size ({cfg.buffer_size}) must be >= n_step * num_envs "
                          f"({cfg.n_step} * {cfg.num_envs}): a round writes num_envs rows per "
                          "task and an n-step row is extended for n - 1 rounds")
     if cfg.learning_starts < 0:
-        raise ValueError(f"{name}.learning_starts must be >= 0, got {cfg.learning_starts}")
+        raise UserError(f"{name}.learning_starts must be >= 0, got {cfg.learning_starts}")
     if not 0.0 < cfg.tau <= 1.0:
-        raise ValueError(f"{name}.tau must be in (0, 1], got {cfg.tau}")
+        raise UserError(f"{name}.tau must be in (0, 1], got {cfg.tau}")
     if not cfg.count_bonus >= 0.0:
-        raise ValueError(f"{name}.count_bonus must be >= 0 (0: no exploration bonus), got "
+        raise UserError(f"{name}.count_bonus must be >= 0 (0: no exploration bonus), got "
                          f"{cfg.count_bonus}")
 
 
@@ -137,7 +138,7 @@ class SACConfig:
         if not checks.active():  # parsing the command line: checked once parsed
             return
         if self.actor_q not in ("min", "mean"):
-            raise ValueError(f"SACConfig.actor_q must be 'min' or 'mean', got {self.actor_q!r}")
+            raise UserError(f"SACConfig.actor_q must be 'min' or 'mean', got {self.actor_q!r}")
         _positive(self, ("buffer_size", "batch_size", "update_frequency", "gradient_steps",
                          "num_envs", "n_step", "q_lr", "policy_lr", "alpha_lr", "adam_eps",
                          "target_network_frequency", "alpha"))
@@ -189,9 +190,9 @@ class PPOConfig:
         _unit(self, ("gamma", "gae_lambda"))
         for name in ("vf_coef", "ent_coef"):
             if getattr(self, name) < 0:
-                raise ValueError(f"PPOConfig.{name} must be >= 0, got {getattr(self, name)}")
+                raise UserError(f"PPOConfig.{name} must be >= 0, got {getattr(self, name)}")
         if self.encoder not in ("flat", "conv"):
-            raise ValueError(f"PPOConfig.encoder must be 'flat' or 'conv', got {self.encoder!r}")
+            raise UserError(f"PPOConfig.encoder must be 'flat' or 'conv', got {self.encoder!r}")
 
     @property
     def num_minibatches(self) -> int:
@@ -260,6 +261,6 @@ class DQNConfig:
         _replay(self)
         _unit(self, ("gamma", "epsilon_start", "epsilon_end"))
         if not 0.0 <= self.advantage_learning < 1.0:
-            raise ValueError("DQNConfig.advantage_learning must be in [0, 1) (0: the plain "
+            raise UserError("DQNConfig.advantage_learning must be in [0, 1) (0: the plain "
                              f"target; 0.9 is the paper's), got {self.advantage_learning}")
         _network(self)

@@ -47,6 +47,7 @@ from otshare.agents.networks import (
     make_network,
     split_batch,
 )
+from otshare.errors import UserError
 
 __all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "advantage_learning",
            "critic_grad", "epsilon", "init", "params_tree", "q_values", "restore", "td_target",
@@ -115,7 +116,7 @@ def restore(states: DQNState) -> DQNState:
 def _q(params: jax.Array, obs: jax.Array, spec: EnvSpec, config: DQNConfig) -> jax.Array:
     """The Q values at ``obs`` of the network whose raveled parameters are ``params``."""
     if isinstance(params, Mapping):
-        raise ValueError("this DQN state keeps its parameters as a tree, as otshare did before "
+        raise UserError("this DQN state keeps its parameters as a tree, as otshare did before "
                          "2026-12-21; load it through dqn.restore (the trainer and "
                          "otshare.train.policy do), which ravels them")
     out = _q_net(spec, config).apply(_unravel(spec, config)(params), obs)

@@ -45,6 +45,7 @@ __all__ = [
 MINIGRID_CHANNEL_MAX: tuple[float, float, float] = (10.0, 5.0, 2.0)
 
 from otshare.agents.config import Encoder  # noqa: E402 - re-exported
+from otshare.errors import UserError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,19 +114,19 @@ def spec_from_spaces(
     from gymnasium import spaces
 
     if not isinstance(action_space, spaces.Discrete):
-        raise ValueError(
+        raise UserError(
             f"action_space must be gymnasium.spaces.Discrete, got {action_space!r}; "
             "the learners here are discrete-action SAC and PPO"
         )
     if int(action_space.start) != 0:
-        raise ValueError(f"action_space must start at 0, got start={action_space.start}")
+        raise UserError(f"action_space must start at 0, got start={action_space.start}")
     if isinstance(observation_space, spaces.Dict):
-        raise ValueError(
+        raise UserError(
             f"observation_space is a Dict with keys {list(observation_space.spaces)}; wrap the env "
             "to a single Box first, e.g. minigrid.wrappers.ImgObsWrapper for MiniGrid"
         )
     if not isinstance(observation_space, spaces.Box):
-        raise ValueError(
+        raise UserError(
             f"observation_space must be gymnasium.spaces.Box, got {observation_space!r}"
         )
     shape = tuple(int(s) for s in observation_space.shape)
@@ -133,14 +134,14 @@ def spec_from_spaces(
     if len(shape) == 1:
         return EnvSpec(obs_shape=shape, n_actions=n_actions, obs_kind="vector")
     if len(shape) != 3:
-        raise ValueError(
+        raise UserError(
             f"observation_space must have rank 1 (vector) or 3 (H, W, C image), got shape {shape}"
         )
     if observation_space.dtype != np.uint8:
         return EnvSpec(obs_shape=shape, n_actions=n_actions, obs_kind="image")
     if image_encoding == "minigrid":
         if shape[-1] != 3:
-            raise ValueError(
+            raise UserError(
                 f"image_encoding='minigrid' needs 3 channels (type, colour, state), "
                 f"got shape {shape}"
             )
@@ -148,7 +149,7 @@ def spec_from_spaces(
     elif image_encoding == "rgb":
         scale = (1.0 / 255.0,)
     else:
-        raise ValueError(f"image_encoding must be 'minigrid' or 'rgb', got {image_encoding!r}")
+        raise UserError(f"image_encoding must be 'minigrid' or 'rgb', got {image_encoding!r}")
     return EnvSpec(obs_shape=shape, n_actions=n_actions, obs_kind="image", obs_scale=scale)
 
 
@@ -164,7 +165,7 @@ def split_batch(obs: jax.Array, spec: EnvSpec) -> tuple[jax.Array, bool]:
         return obs[None], True
     if obs.ndim == len(spec.obs_shape) + 1 and tuple(obs.shape[1:]) == spec.obs_shape:
         return obs, False
-    raise ValueError(
+    raise UserError(
         f"obs must have shape {spec.obs_shape} or (N, *{spec.obs_shape}), got {obs.shape}"
     )
 
@@ -309,7 +310,7 @@ def make_network(
 ) -> ObsNetwork:
     """Build the module; ``encoder="conv"`` applies to image specs (vectors stay flat)."""
     if encoder not in ("flat", "conv"):
-        raise ValueError(f"encoder must be 'flat' or 'conv', got {encoder!r}")
+        raise UserError(f"encoder must be 'flat' or 'conv', got {encoder!r}")
     return ObsNetwork(spec, out_dim, tuple(hidden_sizes), encoder, activation, out_gain)
 
 

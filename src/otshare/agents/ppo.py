@@ -41,6 +41,7 @@ from otshare.agents.networks import (
     make_network,
     split_batch,
 )
+from otshare.errors import UserError
 
 __all__ = [
     "PPOConfig",
@@ -226,7 +227,7 @@ def compute_gae(
     next_value = jnp.asarray(next_value, jnp.float32)
     if not (reward.ndim == 1 and reward.shape == value.shape == next_value.shape
             and jnp.shape(terminated) == reward.shape == jnp.shape(done)):
-        raise ValueError(
+        raise UserError(
             "compute_gae needs 1-D arrays of one length T; got reward "
             f"{reward.shape}, value {value.shape}, next_value {next_value.shape}, "
             f"terminated {jnp.shape(terminated)}, done {jnp.shape(done)}"
@@ -363,7 +364,7 @@ def _check_rollout(rollout: Rollout, spec: EnvSpec) -> int:
         shape = (t,) + spec.obs_shape if name in ("obs", "next_obs") else (t,)
         got = tuple(getattr(rollout, name).shape)
         if t < 0 or got != shape:
-            raise ValueError(f"rollout.{name} must have shape {shape} (T={t}), got {got}")
+            raise UserError(f"rollout.{name} must have shape {shape} (T={t}), got {got}")
     return t
 
 

@@ -35,6 +35,8 @@ from collections.abc import Callable
 from types import ModuleType
 from typing import Any, Literal
 
+from otshare.errors import UserError
+
 __all__ = ["LEARNERS", "Learner", "get_learner", "learner_of", "restore_states"]
 
 Kind = Literal["replay", "rollout"]
@@ -114,7 +116,7 @@ LEARNERS: dict[str, Learner] = {
 def get_learner(name: str) -> Learner:
     """The learner called ``name``; ``ValueError`` naming the known ones."""
     if name not in LEARNERS:
-        raise ValueError(f"unknown learner {name!r}; choose one of {', '.join(LEARNERS)}")
+        raise UserError(f"unknown learner {name!r}; choose one of {', '.join(LEARNERS)}")
     return LEARNERS[name]
 
 

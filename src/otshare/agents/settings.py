@@ -41,6 +41,7 @@ import dataclasses
 from typing import Any
 
 from otshare.agents.config import DQNConfig, SACConfig
+from otshare.errors import UserError
 
 __all__ = ["LEARNER_SETTINGS", "LearnerSetting", "SAC_SETTINGS", "learner_setting",
            "recommended_learner", "sac_setting"]
@@ -128,7 +129,7 @@ SAC_SETTINGS: dict[str, SACConfig] = {
 def learner_setting(name: str) -> LearnerSetting:
     """The learner setting called ``name``; ``ValueError`` naming the known ones."""
     if name not in LEARNER_SETTINGS:
-        raise ValueError(f"unknown learner setting {name!r}; choose one of "
+        raise UserError(f"unknown learner setting {name!r}; choose one of "
                          f"{', '.join(LEARNER_SETTINGS)}")
     return LEARNER_SETTINGS[name]
 
@@ -137,5 +138,5 @@ def sac_setting(name: str) -> SACConfig:
     """The SAC configuration called ``name`` (a key of :data:`SAC_SETTINGS`)."""
     setting = learner_setting(name)
     if setting.algo != "sac":
-        raise ValueError(f"learner setting {name!r} is a {setting.algo} setting, not a SAC one")
+        raise UserError(f"learner setting {name!r} is a {setting.algo} setting, not a SAC one")
     return setting.hp

@@ -25,6 +25,7 @@ from minigrid.minigrid_env import MiniGridEnv
 
 from otshare.envs.rooms import RELABEL_KEYS, goal_reward
 from otshare.envs.wrappers import wrap_minigrid
+from otshare.errors import UserError
 
 __all__ = [
     "DEFAULT_MAX_STEPS",
@@ -63,7 +64,7 @@ def goal_colors(n_goals: int) -> tuple[str, ...]:
     ('red', 'green', 'blue')
     """
     if not isinstance(n_goals, int) or not MIN_GOALS <= n_goals <= MAX_GOALS:
-        raise ValueError(
+        raise UserError(
             f"n_goals={n_goals!r} is invalid; allowed: an integer from {MIN_GOALS} to {MAX_GOALS} "
             f"(MiniGrid has {MAX_GOALS} distinct colours: {', '.join(GOAL_COLORS)})"
         )
@@ -91,17 +92,17 @@ def _check_args(n_goals: int, target_color: str, size: int, max_steps: int) -> N
     if target_color not in colors:
         allowed = ", ".join(map(repr, colors))
         hint = "" if target_color in GOAL_COLORS else f" (MiniGrid's colours: {', '.join(GOAL_COLORS)})"
-        raise ValueError(
+        raise UserError(
             f"target_color={target_color!r} is not a goal colour of a room with n_goals={n_goals}; "
             f"allowed: {allowed}{hint}"
         )
     if not isinstance(size, int) or size < min_size(n_goals):
-        raise ValueError(
+        raise UserError(
             f"size={size!r} is too small for n_goals={n_goals}; allowed: an integer >= "
             f"{min_size(n_goals)} (outer walls included; the interior must hold the goals and the agent)"
         )
     if not isinstance(max_steps, int) or max_steps < 1:
-        raise ValueError(f"max_steps={max_steps!r} is invalid; allowed: a positive integer")
+        raise UserError(f"max_steps={max_steps!r} is invalid; allowed: a positive integer")
 
 
 class MultiColorRoomEnv(MiniGridEnv):
@@ -134,7 +135,7 @@ class MultiColorRoomEnv(MiniGridEnv):
     ):
         _check_args(n_goals, target_color, size, max_steps)
         if not isinstance(wrong_goal_ends, bool):
-            raise ValueError(f"wrong_goal_ends={wrong_goal_ends!r} is invalid; allowed: True or False")
+            raise UserError(f"wrong_goal_ends={wrong_goal_ends!r} is invalid; allowed: True or False")
         self.wrong_goal_ends = wrong_goal_ends
         self.n_goals = n_goals
         self.target_color = target_color
@@ -237,9 +238,9 @@ def multicolor_tasks(k: int, n_goals: int | None = None, **kwargs: Any) -> list[
     n_goals = max(k, MIN_GOALS) if n_goals is None and isinstance(k, int) else n_goals
     colors = goal_colors(n_goals)
     if not isinstance(k, int) or not 1 <= k <= len(colors):
-        raise ValueError(f"k={k!r} is invalid; allowed: an integer from 1 to n_goals={n_goals}")
+        raise UserError(f"k={k!r} is invalid; allowed: an integer from 1 to n_goals={n_goals}")
     if "target_color" in kwargs:
-        raise ValueError("target_color is set per task by multicolor_tasks; do not pass it")
+        raise UserError("target_color is set per task by multicolor_tasks; do not pass it")
     tasks = [Task(MULTICOLOR_ID, {"n_goals": n_goals, "target_color": c, **kwargs}) for c in colors[:k]]
     size, max_steps = kwargs.get("size", DEFAULT_SIZE), kwargs.get("max_steps", DEFAULT_MAX_STEPS)
     _check_args(n_goals, colors[0], size, max_steps)  # fail here, not at make time

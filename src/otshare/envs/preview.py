@@ -10,6 +10,7 @@ from matplotlib.figure import Figure
 
 from otshare.envs import NAMESPACE, registered_ids
 from otshare.envs.visitation import draw_heatmap, random_policy, state_visitation
+from otshare.errors import UserError
 
 __all__ = ["preview", "resolve_task"]
 
@@ -26,7 +27,7 @@ def resolve_task(task: str) -> str:
     for candidate in (task, f"{NAMESPACE}/{task}"):
         if candidate in gym.registry:
             return candidate
-    raise ValueError(f"task={task!r} is not a registered gymnasium id; e.g. "
+    raise UserError(f"task={task!r} is not a registered gymnasium id; e.g. "
                      f"{', '.join(registered_ids())}, or a stock id such as MiniGrid-Empty-5x5-v0")
 
 
@@ -64,11 +65,11 @@ def preview(task: str, episodes: int, seed: int, out: pathlib.Path, **task_kwarg
 
     env_id = resolve_task(task)
     if not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1")
+        raise UserError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1")
     env = make_env(env_id, render_mode="rgb_array", **task_kwargs)
     if not isinstance(env.unwrapped, MiniGridEnv):
         env.close()
-        raise ValueError(f"task {env_id!r} is not a MiniGrid task: show-task draws grid rooms "
+        raise UserError(f"task {env_id!r} is not a MiniGrid task: show-task draws grid rooms "
                          "and their state visitation only")
     try:
         env.reset(seed=seed)

@@ -19,6 +19,7 @@ from minigrid.core.world_object import Goal
 from minigrid.minigrid_env import MiniGridEnv
 
 from otshare.envs.wrappers import wrap_minigrid
+from otshare.errors import UserError
 
 __all__ = [
     "DEFAULT_SIZE",
@@ -87,7 +88,7 @@ def goal_cell(goal: str, width: int, height: int) -> tuple[int, int]:
         "right": (width - 2, height // 2),
     }
     if goal not in cells:
-        raise ValueError(f"goal={goal!r} is not a known goal; allowed: {', '.join(map(repr, GOALS))}")
+        raise UserError(f"goal={goal!r} is not a known goal; allowed: {', '.join(map(repr, GOALS))}")
     return cells[goal]
 
 
@@ -100,22 +101,22 @@ def _check_room_args(
     goal: str, size: int, start: tuple[int, int], start_dir: int, max_steps: int
 ) -> None:
     if not isinstance(size, int) or size < MIN_SIZE:
-        raise ValueError(
+        raise UserError(
             f"size={size!r} is too small; allowed: an integer >= {MIN_SIZE} (outer walls included, "
             "so the start cell and every goal cell differ)"
         )
     target = goal_cell(goal, size, size)
     x, y = start
     if not (1 <= x <= size - 2 and 1 <= y <= size - 2):
-        raise ValueError(
+        raise UserError(
             f"agent_start_pos={start!r} is outside the room; allowed: x and y in 1..{size - 2}"
         )
     if (x, y) == target:
-        raise ValueError(f"agent_start_pos={start!r} is the goal cell of goal={goal!r}; pick another cell")
+        raise UserError(f"agent_start_pos={start!r} is the goal cell of goal={goal!r}; pick another cell")
     if start_dir not in range(4):
-        raise ValueError(f"agent_start_dir={start_dir!r} is invalid; allowed: 0 right, 1 down, 2 left, 3 up")
+        raise UserError(f"agent_start_dir={start_dir!r} is invalid; allowed: 0 right, 1 down, 2 left, 3 up")
     if not isinstance(max_steps, int) or max_steps < 1:
-        raise ValueError(f"max_steps={max_steps!r} is invalid; allowed: a positive integer")
+        raise UserError(f"max_steps={max_steps!r} is invalid; allowed: a positive integer")
 
 
 class GoalRoomEnv(MiniGridEnv):

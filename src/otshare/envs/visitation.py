@@ -33,6 +33,8 @@ from matplotlib.patches import Rectangle
 from minigrid.core.constants import COLORS
 from minigrid.minigrid_env import MiniGridEnv
 
+from otshare.errors import UserError
+
 __all__ = [
     "Policy",
     "Visitation",
@@ -93,7 +95,7 @@ class Visitation:
 def _minigrid(env: gym.Env) -> MiniGridEnv:
     base = env.unwrapped
     if not isinstance(base, MiniGridEnv):
-        raise ValueError(f"env must be a (wrapped) MiniGridEnv, got {type(base).__name__}")
+        raise UserError(f"env must be a (wrapped) MiniGridEnv, got {type(base).__name__}")
     return base
 
 
@@ -119,7 +121,7 @@ def random_policy(action_space: gym.Space, seed: int | None = None) -> Policy:
     touch the space's or the environment's random state.
     """
     if not isinstance(action_space, gym.spaces.Discrete):
-        raise ValueError(f"action_space must be Discrete, got {action_space}")
+        raise UserError(f"action_space must be Discrete, got {action_space}")
     rng = np.random.default_rng(seed)
     n, start = int(action_space.n), int(action_space.start)
     return lambda obs: int(start + rng.integers(n))
@@ -154,7 +156,7 @@ def state_visitation(
     Visitation
     """
     if not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1")
+        raise UserError(f"episodes={episodes!r} is invalid; allowed: an integer >= 1")
     base = _minigrid(env)
     probs = np.zeros((base.width, base.height))
     counts = np.zeros((base.width, base.height), dtype=np.int64)
@@ -246,9 +248,9 @@ def heatmap_figure(
     """
     items = [visitations] if isinstance(visitations, Visitation) else list(visitations)
     if not items:
-        raise ValueError("visitations is empty; pass at least one Visitation")
+        raise UserError("visitations is empty; pass at least one Visitation")
     if titles is not None and len(titles) != len(items):
-        raise ValueError(f"titles has {len(titles)} entries for {len(items)} visitations; give one each")
+        raise UserError(f"titles has {len(titles)} entries for {len(items)} visitations; give one each")
     vmax = max(float(v.probs.max()) for v in items) if shared_scale else None
     fig = Figure(figsize=(3.2 * len(items), 3.0), layout="constrained")
     axes = fig.subplots(1, len(items), squeeze=False)[0]

@@ -23,6 +23,8 @@ from minigrid.core.world_object import Goal
 from minigrid.minigrid_env import MiniGridEnv
 from minigrid.wrappers import FullyObsWrapper, ImgObsWrapper
 
+from otshare.errors import UserError
+
 __all__ = [
     "ACTION_SETS",
     "OBS_MODES",
@@ -86,7 +88,7 @@ class NavigationActions(gym.Wrapper):
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         if not 0 <= action < N_NAVIGATION_ACTIONS:
-            raise ValueError(
+            raise UserError(
                 f"action={action!r} is not a navigation action; allowed: 0 (left), 1 (right), "
                 "2 (forward). Make the task with actions='all' for MiniGrid's seven actions."
             )
@@ -145,9 +147,9 @@ def wrap_minigrid(env: MiniGridEnv | gym.Env, obs: str = "image", actions: str =
         If ``obs`` or ``actions`` is not one of the allowed values.
     """
     if obs not in OBS_MODES:
-        raise ValueError(f"obs={obs!r} is not supported; allowed: {', '.join(map(repr, OBS_MODES))}")
+        raise UserError(f"obs={obs!r} is not supported; allowed: {', '.join(map(repr, OBS_MODES))}")
     if actions not in ACTION_SETS:
-        raise ValueError(
+        raise UserError(
             f"actions={actions!r} is not supported; allowed: {', '.join(map(repr, ACTION_SETS))}"
         )
     if obs == "full":

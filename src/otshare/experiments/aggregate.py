@@ -37,6 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from otshare.errors import UserError
+
 __all__ = [
     "CI",
     "Curve",
@@ -65,11 +67,11 @@ def _matrix(scores) -> np.ndarray:
     if x.ndim == 1:
         x = x[:, None]
     if x.ndim != 2 or x.size == 0:
-        raise ValueError(
+        raise UserError(
             f"scores must be a non-empty (runs,) or (runs, tasks) array, got shape {x.shape}"
         )
     if not np.all(np.isfinite(x)):
-        raise ValueError("scores contains NaN or inf; drop missing runs before aggregating")
+        raise UserError("scores contains NaN or inf; drop missing runs before aggregating")
     return x
 
 
@@ -127,7 +129,7 @@ def probability_of_improvement(x, y) -> float:
     """
     a, b = _matrix(x), _matrix(y)
     if a.shape[1] != b.shape[1]:
-        raise ValueError(f"x and y must have the same tasks (columns), got {a.shape[1]} and "
+        raise UserError(f"x and y must have the same tasks (columns), got {a.shape[1]} and "
                          f"{b.shape[1]}")
     return float(_poi(a[None], b[None])[0])
 
@@ -208,9 +210,9 @@ def bootstrap_ci(
     """
     x = _matrix(scores)
     if n_boot < 1:
-        raise ValueError(f"n_boot must be >= 1, got {n_boot}")
+        raise UserError(f"n_boot must be >= 1, got {n_boot}")
     if not 0 < confidence < 1:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+        raise UserError(f"confidence must be in (0, 1), got {confidence}")
     runs, tasks = x.shape
     estimate = float(statistic(x))
     if runs == 1:
@@ -262,10 +264,10 @@ def bootstrap_groups(
         if x.ndim == 1:
             x = x[:, None]
         if x.ndim < 2 or x.shape[0] == 0:
-            raise ValueError(f"every group must have shape (runs, tasks, ...), got {x.shape}")
+            raise UserError(f"every group must have shape (runs, tasks, ...), got {x.shape}")
         arrays.append(x)
     if n_boot < 1:
-        raise ValueError(f"n_boot must be >= 1, got {n_boot}")
+        raise UserError(f"n_boot must be >= 1, got {n_boot}")
     estimate = float(fn(arrays))
     rng = np.random.default_rng(seed)
     stats = np.empty(n_boot)
@@ -414,7 +416,7 @@ def learning_curve(
     if not isinstance(runs, dict):
         runs = {str(i): r for i, r in enumerate(runs)}
     if not runs:
-        raise ValueError("runs is empty: give the rows of at least one run")
+        raise UserError("runs is empty: give the rows of at least one run")
     tables = {}
     task_names: list[str] = []
     for name, rows in runs.items():
@@ -468,7 +470,7 @@ def auc(steps: Iterable[float], values: np.ndarray, until: float | None = None) 
     s = np.asarray(list(steps), dtype=np.float64)
     v = np.asarray(values, dtype=np.float64)
     if s.ndim != 1 or v.shape[-1] != s.size or s.size == 0:
-        raise ValueError(f"values must end with an axis of len(steps)={s.size}, got {v.shape}")
+        raise UserError(f"values must end with an axis of len(steps)={s.size}, got {v.shape}")
     end = s[-1] if until is None else float(until)
     keep = s <= end
     s_in, v_in = s[keep], v[..., keep]

@@ -10,25 +10,29 @@ reproduction's. What a comparison is (its arms, directory layout, runs and plan)
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from otshare.errors import UserError
 from otshare.experiments.comparison import (
     COMPARE_FILE,
+    LOCK_FILE,
     MIN_TASKS,
     RUNS_DIR,
     Arm,
     arm_of,
     compare_specs,
     config_json,
+    flag_for,
+    folder_lock,
     learner_that_continues,
     make_plan,
     parse_arms,
     quick_sizes,
+    setting_differences,
     shared_settings,
     with_matched,
 )
@@ -44,10 +48,6 @@ from otshare.provenance import command_line, machine_info
 __all__ = ["COMPARE_FILE", "LOCK_FILE", "MIN_TASKS", "RUNS_DIR", "Arm", "RunsFailed", "arm_of",
            "check_inputs", "check_runnable", "compare", "compare_specs", "folder_lock",
            "make_plan", "parse_arms", "quick_sizes"]
-
-LOCK_FILE = ".compare.lock"
-"""Held (``flock``) by the command that trains into a comparison folder, for as long as it does."""
-
 
 class RunsFailed(RuntimeError):
     """Some runs of a comparison failed; the others finished and the report was written.
@@ -67,41 +67,6 @@ class RunsFailed(RuntimeError):
         super().__init__(f"{len(failed)} run(s) failed and are not in the report: {names}")
 
 
-@contextlib.contextmanager
-def folder_lock(out: Path):
-    """Hold ``OUT/.compare.lock`` while the block runs; ``ValueError`` at once if another
-    process holds it (two commands training into one folder would train every run twice and
-    overwrite each other's checkpoints). The lock goes with the process, also when it is
-    killed. Where ``fcntl`` is missing (Windows) the block runs unlocked."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        yield
-        return
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / LOCK_FILE
-    with path.open("a+") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.seek(0)
-            holder = fh.read().strip() or "another process"
-            raise ValueError(f"{out} is in use: {holder} is training into it; wait until it "
-                             "ends (the same command then continues it), or choose another "
-                             "--out") from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"otshare compare (pid {os.getpid()})\n")
-        fh.flush()
-        try:
-            yield
-        finally:
-            fh.seek(0)
-            fh.truncate()
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
 def check_inputs(base, seeds: Sequence[int], out: Path, backend: str = "local",
                  workers: int | None = None) -> None:
     """Raise ``ValueError`` (one line) if the comparison cannot run, before anything is written:
@@ -110,29 +75,36 @@ def check_inputs(base, seeds: Sequence[int], out: Path, backend: str = "local",
     from otshare.train.run_dir import RunPaths
 
     if len(base.tasks) < MIN_TASKS:
-        raise ValueError(f"compare needs at least {MIN_TASKS} tasks (it compares how tasks "
+        raise UserError(f"compare needs at least {MIN_TASKS} tasks (it compares how tasks "
                          f"share experience), got {len(base.tasks)}: give two or more with "
                          "--tasks, or a --suite; to train one task use otshare train")
     if not seeds:
-        raise ValueError("--seeds must be at least 1")
+        raise UserError("--seeds must be at least 1")
     if workers is not None and workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {workers}")
+        raise UserError(f"--workers must be at least 1, got {workers}")
     if backend not in ("local", "ray"):
-        raise ValueError(f"--backend must be local or ray, got {backend!r}")
+        raise UserError(f"--backend must be local or ray, got {backend!r}")
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} is a file; give a directory")
+        raise UserError(f"--out {out} is a file; give a directory")
     run = RunPaths(out)
     if run.config.exists() or run.metrics.exists():
-        raise ValueError(f"--out {out} holds an otshare train run (its {run.config.name} or "
+        raise UserError(f"--out {out} holds an otshare train run (its {run.config.name} or "
                          f"{run.metrics.name}); choose another --out for the comparison")
 
 
 def check_runnable(base, arms: Sequence[Arm]) -> None:
-    """Raise ``ValueError`` before anything is written if some arm cannot run: every arm's
-    config is valid, the tasks exist with equal spaces, and relabelling tasks can relabel."""
+    """Raise ``ValueError`` before anything is written if some arm cannot run: JAX can start
+    its platform, every arm's config is valid, the tasks exist with equal spaces, and
+    relabelling tasks can relabel."""
+    from otshare.experiments.runner import environment
     from otshare.train.loop import check_run
+    from otshare.train.platform import check_platform
 
+    # this process only checks and records: JAX must not take a GPU's memory for it that the
+    # runs' worker processes will want (the variable is set for the check alone)
+    with environment({"XLA_PYTHON_CLIENT_PREALLOCATE": "false"}):
+        check_platform()
     configs = [dataclasses.replace(base, sharing=a.rule, share_reward=a.label) for a in arms]
     check_run(configs[0])
     for cfg in configs[1:]:
@@ -187,8 +159,15 @@ def compare(
             if learner is not None and bool(previous.get("quick")) == bool(quick):
                 return (f"{out} holds a comparison made with the learner setting {learner!r}; "
                         f"add --learner {learner} to continue it, or choose another --out")
-            return (f"{out} holds a comparison with other tasks or settings; choose another "
-                    "--out (or the same flags to continue it)")
+            stored = shared_settings(previous.get("base", {}))
+            diffs = setting_differences(stored, shared_settings(config_json(base)))
+            if bool(previous.get("quick")) != bool(quick):
+                diffs.append("quick")
+            flags = [flag_for(stored, d) for d in diffs if d not in ("tasks", "groups", "quick")]
+            hint = f"; to continue it, add {' '.join(flags)}" if flags and len(flags) == len(
+                diffs) else ""
+            return (f"{out} holds a comparison with other settings ({', '.join(diffs)}); "
+                    f"choose another --out, or the same flags to continue it{hint}")
         return None
 
     check_runnable(base, arms)
@@ -211,7 +190,7 @@ def compare(
             "workers": workers or os.cpu_count(),
             "machine": machine_info(),
             "command": command,
-            "invocations": invocation_history(previous, command, started, arms, seeds),
+            "command_history": command_history(previous, command, started, arms, seeds),
         })
         record = run_recorded(out / COMPARE_FILE, previous, plan, specs,
                               RunOptions(backend, workers, address, progress))
@@ -223,13 +202,13 @@ def compare(
     return report
 
 
-def invocation_history(previous: dict, command: list[str], started: str,
-                       arms: Sequence[Arm], seeds: Sequence[int]) -> list[dict]:
-    """The record's ``invocations``: every command that trained into the folder, in order, with
+def command_history(previous: dict, command: list[str], started: str,
+                    arms: Sequence[Arm], seeds: Sequence[int]) -> list[dict]:
+    """The record's ``command_history``: every command that trained into the folder, in order, with
     the arms and seeds it asked for (so a report names the commands its runs came from, not
     only the last one). A record written before this list existed starts it with its last
     ``command``, whose arms and seeds are not known."""
-    history = list(previous.get("invocations", []))
+    history = list(previous.get("command_history", []))
     if not history and previous.get("command"):
         history.append({"command": previous["command"], "started": previous.get("started"),
                         "arms": None, "seeds": None})

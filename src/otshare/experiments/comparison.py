@@ -1,5 +1,7 @@
 """What a comparison is: its arms, its directory, its runs and its plan (no running, no report).
 
+A comparison directory is locked (:func:`folder_lock`) while a command trains into it.
+
 An *arm* is a sharing rule with a reward label of the shared data, written ``RULE`` (label
 ``source``) or ``RULE+LABEL`` (e.g. ``ot+relabel``); ``none`` shares nothing, so it has no label.
 ``none-Mx`` is ``none`` with ``M`` times the base's own-data updates (its learner's
@@ -21,18 +23,25 @@ Layout of a comparison directory::
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
+from otshare.errors import UserError
 from otshare.experiments.runner import RunSpec
 
-__all__ = ["COMPARE_FILE", "MIN_TASKS", "OUTPUT_ONLY", "PER_RUN", "RUNS_DIR", "Arm", "arm_of",
-           "compare_specs", "config_json", "learner_that_continues", "make_plan", "matched_arm",
-           "matched_times", "parse_arms", "quick_config", "quick_sizes", "shared_settings",
+__all__ = ["COMPARE_FILE", "LOCK_FILE", "MIN_TASKS", "OUTPUT_ONLY", "PER_RUN", "RUNS_DIR", "Arm",
+           "arm_of", "compare_specs", "config_json", "flag_for", "folder_lock",
+           "learner_that_continues", "make_plan", "matched_arm", "matched_times", "parse_arms",
+           "quick_config", "quick_sizes", "setting_differences", "shared_settings",
            "with_matched", "with_updates"]
 
 COMPARE_FILE = "compare.json"
+LOCK_FILE = ".compare.lock"
+"""Held (``flock``) by the command that trains into a comparison folder, for as long as it does."""
+
 MIN_TASKS = 2
 """A comparison compares how tasks share: it needs at least this many."""
 RUNS_DIR = "runs"
@@ -57,6 +66,41 @@ class Arm:
     def matched(self) -> bool:
         """Whether it is a ``none`` with more own-data updates than the base (``none-Mx``)."""
         return self.updates > 1
+
+
+@contextlib.contextmanager
+def folder_lock(out: Path):
+    """Hold ``OUT/.compare.lock`` while the block runs; ``ValueError`` at once if another
+    process holds it (two commands training into one folder would train every run twice and
+    overwrite each other's checkpoints). The lock goes with the process, also when it is
+    killed. Where ``fcntl`` is missing (Windows) the block runs unlocked."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_FILE
+    with path.open("a+") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            raise UserError(f"{out} is in use: {holder} is training into it; wait until it "
+                             "ends (the same command then continues it), or choose another "
+                             "--out") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"otshare compare (pid {os.getpid()})\n")
+        fh.flush()
+        try:
+            yield
+        finally:
+            fh.seek(0)
+            fh.truncate()
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def _gradient_steps(config: dict) -> int | None:
@@ -107,7 +151,7 @@ def with_updates(config, times: int):
     if times == 1:
         return config
     if not learner.shares:
-        raise ValueError(f"none-{times}x needs a replay learner (its gradient_steps); "
+        raise UserError(f"none-{times}x needs a replay learner (its gradient_steps); "
                          f"{config.algo} trains each task alone")
     hp = learner.hyper(config)
     return dataclasses.replace(config, **{learner.name: dataclasses.replace(
@@ -134,7 +178,7 @@ def parse_arms(rules: str | Sequence[str], labels: str | Sequence[str] = ("sourc
     label_list = _split(labels) or ["source"]
     for lab in label_list:
         if lab not in REWARD_LABELS:
-            raise ValueError(f"unknown reward label {lab!r} in --share-rewards; choose from "
+            raise UserError(f"unknown reward label {lab!r} in --share-rewards; choose from "
                              f"{', '.join(REWARD_LABELS)}")
     arms: list[Arm] = []
     for item in _split(rules):
@@ -145,17 +189,17 @@ def parse_arms(rules: str | Sequence[str], labels: str | Sequence[str] = ("sourc
             continue
         rule, _, lab = item.partition("+")
         if rule not in RULES:
-            raise ValueError(f"unknown sharing rule {rule!r} in --rules; choose from "
+            raise UserError(f"unknown sharing rule {rule!r} in --rules; choose from "
                              f"{', '.join(RULES)} (optionally RULE+LABEL, e.g. ot+relabel)")
         if lab and lab not in REWARD_LABELS:
-            raise ValueError(f"unknown reward label {lab!r} in --rules item {item!r}; choose "
+            raise UserError(f"unknown reward label {lab!r} in --rules item {item!r}; choose "
                              f"from {', '.join(REWARD_LABELS)}")
         for label in ([lab] if lab else label_list):
             arm = Arm(rule, "source" if rule == "none" else label)
             if arm not in arms:
                 arms.append(arm)
     if not arms:
-        raise ValueError("--rules is empty: give at least one rule, e.g. --rules none,full,ot")
+        raise UserError("--rules is empty: give at least one rule, e.g. --rules none,full,ot")
     return tuple(arms)
 
 
@@ -168,7 +212,7 @@ def matched_times(item: str) -> int | None:
         return None
     times = int(match.group(1))
     if times < 2:
-        raise ValueError(f"--rules item {item!r}: none-Mx needs M >= 2 (none-1x is none)")
+        raise UserError(f"--rules item {item!r}: none-Mx needs M >= 2 (none-1x is none)")
     return times
 
 
@@ -228,6 +272,49 @@ def shared_settings(base: dict) -> dict:
     except ValueError:  # not a config this version reads: compared as stored
         pass
     return {k: v for k, v in base.items() if k not in PER_RUN}
+
+
+def setting_differences(a, b, default=None, path: str = "") -> list[str]:
+    """Where settings ``a`` and ``b`` (config dicts, nested) differ, as dotted paths. A setting
+    that one of them lacks (a later version added it) does not count if the other has it at
+    ``default``, this version's default: the older run had no such setting and behaved as its
+    default does.
+
+    >>> setting_differences({"x": 1, "sac": {"n_step": 3}}, {"x": 1, "sac": {"n_step": 1}})
+    ['sac.n_step']
+    """
+    if isinstance(a, dict) and isinstance(b, dict):
+        default = default if isinstance(default, dict) else {}
+        out = []
+        for k in sorted(set(a) | set(b)):
+            if k not in a or k not in b:
+                if (a if k in a else b)[k] != default.get(k, object()):
+                    out.append(f"{path}{k}")
+            else:
+                out += setting_differences(a[k], b[k], default.get(k), f"{path}{k}.")
+        return out
+    return [] if a == b else [path.rstrip(".")]
+
+
+def flag_for(stored: dict, path: str) -> str:
+    """The command-line flag that sets the setting at dotted ``path`` to its value in the
+    ``stored`` config dict.
+
+    >>> flag_for({"eval_greedy": False, "sac": {"n_step": 3}}, "eval_greedy")
+    '--no-eval-greedy'
+    >>> flag_for({"eval_greedy": True, "sac": {"n_step": 3}}, "sac.n_step")
+    '--sac.n-step 3'
+    """
+    value = stored
+    for key in path.split("."):
+        value = value.get(key) if isinstance(value, dict) else None
+    name = path.replace("_", "-")
+    if isinstance(value, bool):
+        parent, _, leaf = name.rpartition(".")
+        return f"--{parent + '.' if parent else ''}{'' if value else 'no-'}{leaf}"
+    if isinstance(value, list):
+        return f"--{name} {' '.join(map(str, value))}"
+    return f"--{name} {value}"
 
 
 def learner_that_continues(stored_base: dict, base) -> str | None:

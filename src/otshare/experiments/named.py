@@ -10,18 +10,20 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import TypeVar
 
+from otshare.errors import UserError
+
 __all__ = ["pick", "unknown"]
 
 T = TypeVar("T")
 
 
-def unknown(kind: str, name: str, choices: Iterable[str]) -> ValueError:
+def unknown(kind: str, name: str, choices: Iterable[str]) -> UserError:
     """The error for ``name``, which is none of the ``choices`` of ``kind``.
 
     >>> str(unknown("suite", "x", ("a", "b")))
     "unknown suite 'x'; choose one of a, b"
     """
-    return ValueError(f"unknown {kind} {name!r}; choose one of {', '.join(choices)}")
+    return UserError(f"unknown {kind} {name!r}; choose one of {', '.join(choices)}")
 
 
 def pick(kind: str, table: Mapping[str, T], name: str) -> T:

@@ -34,6 +34,7 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+from otshare.errors import UserError
 from otshare.experiments.named import unknown
 from otshare.experiments.runner import RunSpec
 from otshare.experiments.sweep import (
@@ -218,7 +219,7 @@ def _check_only(only: str | Sequence[str] | None) -> list[str]:
     names = [n for part in names for n in part.split(",") if n]
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown or not names:
-        raise ValueError(
+        raise UserError(
             f"unknown experiment {', '.join(map(repr, unknown)) or '(none given)'}; "
             f"choose from {', '.join(EXPERIMENTS)}"
         )

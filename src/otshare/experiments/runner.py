@@ -35,6 +35,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
+from otshare.errors import UserError
 from otshare.train.run_dir import RunPaths, read_done, read_run_config
 
 if TYPE_CHECKING:  # the real import happens in the worker, after its thread settings
@@ -145,7 +146,7 @@ def _redirect_output(log: Path):
 def _call(target: str, run_dir: Path) -> None:
     module, _, func = target.partition(":")
     if not func:
-        raise ValueError(f"post step {target!r} is not 'module:function'")
+        raise UserError(f"post step {target!r} is not 'module:function'")
     getattr(importlib.import_module(module), func)(run_dir)
 
 
@@ -181,7 +182,7 @@ def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
                 # its default) is no difference
                 saved = config_json(read_run_config(paths))
                 if saved != config_json(cfg):
-                    raise ValueError(
+                    raise UserError(
                         f"{root} holds a run with a different config; remove it or choose "
                         "another output directory"
                     )
@@ -239,8 +240,9 @@ def _worker_cpus(n: int) -> list[int] | None:
 
 # --------------------------------------------------------------------------- the driver side
 @contextlib.contextmanager
-def _environ(env: dict[str, str]):
-    """Temporarily set ``env`` in this process (inherited by the processes started meanwhile)."""
+def environment(env: dict[str, str]):
+    """Temporarily set ``env`` in this process (inherited by the processes started meanwhile),
+    then restore each variable as it was."""
     old = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
     try:
@@ -341,15 +343,15 @@ def run_all(
     """
     specs = list(specs)
     if backend not in ("local", "ray"):
-        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+        raise UserError(f"backend must be 'local' or 'ray', got {backend!r}")
     if backend == "local" and address is not None:
-        raise ValueError("address is for the ray backend; drop it or use backend='ray'")
+        raise UserError("address is for the ray backend; drop it or use backend='ray'")
     if workers is not None and workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+        raise UserError(f"workers must be >= 1, got {workers}")
     dirs = [Path(s.run_dir).resolve() for s in specs]
     if len(set(dirs)) != len(dirs):
         dup = next(d for d in dirs if dirs.count(d) > 1)
-        raise ValueError(f"two runs share the run directory {dup}; give each its own")
+        raise UserError(f"two runs share the run directory {dup}; give each its own")
     results: dict[int, RunOutcome] = {}
     todo = []
     with _Progress(len(specs), progress) as bar:
@@ -385,7 +387,7 @@ def _run_local(specs: list[RunSpec], index: list[int], workers: int | None, addr
         for c in cpus:
             queue.put(c)
     with _sigterm_as_interrupt():
-        with _environ(env):
+        with environment(env):
             pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_worker,
                                        initargs=(env, queue))
             futures = {pool.submit(run_one, *p, env): k for k, p in enumerate(payloads)}
@@ -457,7 +459,7 @@ def _import_ray():
     try:
         import ray
     except ImportError:
-        raise ValueError(
+        raise UserError(
             "backend='ray' needs Ray: pip install ray (or pip install 'otshare[ray]')"
         ) from None
     return ray

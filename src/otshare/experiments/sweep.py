@@ -28,6 +28,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from otshare.errors import UserError
 from otshare.experiments.runner import RunSpec, outcomes_table, run_all
 
 __all__ = ["SWEEP_FILE", "TIME_FORMAT", "RunOptions", "first_started", "interrupted_invocations",
@@ -68,11 +69,11 @@ def read_record(path: Path, conflict: Callable[[dict], str | None] | None = None
     try:
         previous = json.loads(path.read_text())
     except json.JSONDecodeError as err:
-        raise ValueError(f"{path} is not valid JSON ({err}); remove it or choose another "
+        raise UserError(f"{path} is not valid JSON ({err}); remove it or choose another "
                          "--out") from None
     message = conflict(previous) if conflict is not None else None
     if message:
-        raise ValueError(message)
+        raise UserError(message)
     return previous
 
 

@@ -11,6 +11,8 @@ from typing import Literal
 import numpy as np
 import ot
 
+from otshare.errors import UserError
+
 Metric = Literal["euclidean", "sqeuclidean", "cityblock"]
 METRICS: tuple[str, ...] = ("euclidean", "sqeuclidean", "cityblock")
 
@@ -24,17 +26,17 @@ def as_samples(x: object, name: str) -> np.ndarray:
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{name} must be a numeric array of shape (n, d): {err}") from None
+        raise UserError(f"{name} must be a numeric array of shape (n, d): {err}") from None
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2:
-        raise ValueError(f"{name} must have shape (n, d) or (n,), got shape {arr.shape}")
+        raise UserError(f"{name} must have shape (n, d) or (n,), got shape {arr.shape}")
     if arr.shape[0] == 0:
-        raise ValueError(f"{name} is empty: give at least one sample")
+        raise UserError(f"{name} is empty: give at least one sample")
     if arr.shape[1] == 0:
-        raise ValueError(f"{name} has zero features: give samples of dimension d >= 1")
+        raise UserError(f"{name} has zero features: give samples of dimension d >= 1")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf: every sample coordinate must be finite")
+        raise UserError(f"{name} contains NaN or inf: every sample coordinate must be finite")
     return arr
 
 
@@ -45,16 +47,16 @@ def as_weights(w: object | None, n: int, name: str) -> np.ndarray:
     try:
         arr = np.asarray(w, dtype=np.float64)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{name} must be a numeric array of shape ({n},): {err}") from None
+        raise UserError(f"{name} must be a numeric array of shape ({n},): {err}") from None
     if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},) to match its samples, got {arr.shape}")
+        raise UserError(f"{name} must have shape ({n},) to match its samples, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf: weights must be finite")
+        raise UserError(f"{name} contains NaN or inf: weights must be finite")
     if np.any(arr < 0):
-        raise ValueError(f"{name} has negative entries: weights must be >= 0")
+        raise UserError(f"{name} has negative entries: weights must be >= 0")
     total = float(arr.sum())
     if abs(total - 1.0) > WEIGHT_SUM_TOL:
-        raise ValueError(
+        raise UserError(
             f"{name} sums to {total:.6g}, not 1: pass probability weights (divide by their sum)"
         )
     return arr
@@ -67,7 +69,7 @@ def check_pair(
     xs = as_samples(x, "x")
     ys = as_samples(y, "y")
     if xs.shape[1] != ys.shape[1]:
-        raise ValueError(
+        raise UserError(
             f"x and y must have the same dimension d, got x {xs.shape} and y {ys.shape}"
         )
     return xs, ys, as_weights(a, xs.shape[0], "a"), as_weights(b, ys.shape[0], "b")
@@ -75,7 +77,7 @@ def check_pair(
 
 def check_metric(metric: str) -> str:
     if metric not in METRICS:
-        raise ValueError(f"metric must be one of {', '.join(METRICS)}; got {metric!r}")
+        raise UserError(f"metric must be one of {', '.join(METRICS)}; got {metric!r}")
     return metric
 
 
@@ -83,9 +85,9 @@ def check_p(p: float) -> float:
     try:
         pf = float(p)
     except (TypeError, ValueError):
-        raise ValueError(f"p must be a number >= 1, got {p!r}") from None
+        raise UserError(f"p must be a number >= 1, got {p!r}") from None
     if not np.isfinite(pf) or pf < 1:
-        raise ValueError(f"p must be a finite number >= 1, got {p!r}")
+        raise UserError(f"p must be a finite number >= 1, got {p!r}")
     return pf
 
 
@@ -93,15 +95,15 @@ def check_positive(value: float, name: str) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
+        raise UserError(f"{name} must be a positive number, got {value!r}") from None
     if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        raise UserError(f"{name} must be a finite number > 0, got {value!r}")
     return v
 
 
 def check_count(value: int, name: str, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        raise UserError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 

@@ -25,6 +25,8 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.special import logsumexp
 
+from otshare.errors import UserError
+
 __all__ = [
     "SinkhornOutput",
     "cost_matrix_jax",
@@ -80,7 +82,7 @@ def cost_matrix_jax(x: jax.Array, y: jax.Array, metric: str = "euclidean", p: fl
         elif metric == "euclidean":
             m = jnp.sqrt(sq)
         else:
-            raise ValueError(f"metric must be euclidean, sqeuclidean or cityblock; got {metric!r}")
+            raise UserError(f"metric must be euclidean, sqeuclidean or cityblock; got {metric!r}")
     return m if p == 1 else m**p
 
 

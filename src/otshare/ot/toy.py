@@ -20,6 +20,8 @@ from math import comb
 
 import numpy as np
 
+from otshare.errors import UserError
+
 from .exact import wasserstein
 from .sinkhorn import sinkhorn
 from .sliced import sliced_wasserstein
@@ -69,7 +71,7 @@ def agent_distribution(
     0.3
     """
     if agent not in AGENTS:
-        raise ValueError(f"agent must be one of {sorted(AGENTS)}, got {agent!r}")
+        raise UserError(f"agent must be one of {sorted(AGENTS)}, got {agent!r}")
     major, minor = (np.array(v) for v in AGENTS[agent])
     mass: dict[tuple[int, int], float] = {}
     for t in range(1, horizon + 1):

@@ -38,10 +38,10 @@ returns and never branches on the rule's name.
 
 from otshare.sharing.rules import (
     DISTANCES,
-    AlignConfig,
     NEEDS,
     RECOMMENDED,
     RULES,
+    AlignConfig,
     CDSConfig,
     OTConfig,
     RuleInputs,

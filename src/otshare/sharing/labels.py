@@ -24,6 +24,8 @@ from typing import Literal, NamedTuple, Protocol
 
 import numpy as np
 
+from otshare.errors import UserError
+
 __all__ = ["LABELS", "REWARD_LABELS", "Relabel", "Relabelable", "ShareReward", "label_shared", "relabel_spec",
            "record_info"]
 
@@ -69,7 +71,7 @@ def relabel_spec(envs: Sequence, labels: Sequence[str], reset_infos: Sequence[di
     for env, label, info in zip(envs, labels, reset_infos):
         task_keys, fn = _attr(env, "relabel_keys"), _attr(env, "reward_for")
         if task_keys is None or fn is None:
-            raise ValueError(
+            raise UserError(
                 f"task {label!r} has no reward function for relabelling (an env attribute "
                 "relabel_keys and a method reward_for(info_next), docs/train.md); use "
                 "--share-reward source or zero"
@@ -77,13 +79,13 @@ def relabel_spec(envs: Sequence, labels: Sequence[str], reset_infos: Sequence[di
         task_keys = tuple(task_keys)
         missing = [k for k in task_keys if k not in info]
         if missing:
-            raise ValueError(f"task {label!r} lists relabel_keys {missing} that its reset info "
+            raise UserError(f"task {label!r} lists relabel_keys {missing} that its reset info "
                              "does not hold")
         task_sizes = tuple(int(np.size(info[k])) for k in task_keys)
         if keys is None:
             keys, sizes = task_keys, task_sizes
         elif (task_keys, task_sizes) != (keys, sizes):
-            raise ValueError(
+            raise UserError(
                 f"tasks {labels[0]!r} and {label!r} record different relabel fields "
                 f"({keys} vs {task_keys}); relabelling needs the same fields in every task"
             )
@@ -145,9 +147,9 @@ def label_shared(
     if mode == "zero":
         return np.zeros_like(reward), terminated
     if mode != "relabel":
-        raise ValueError(f"share_reward must be one of {', '.join(REWARD_LABELS)}; got {mode!r}")
+        raise UserError(f"share_reward must be one of {', '.join(REWARD_LABELS)}; got {mode!r}")
     if relabel is None:
-        raise ValueError("share_reward='relabel' needs the run's Relabel (relabel_spec)")
+        raise UserError("share_reward='relabel' needs the run's Relabel (relabel_spec)")
     new_r, new_d = np.empty_like(reward), np.empty_like(terminated)
     for task in np.unique(receivers):
         rows = receivers == task

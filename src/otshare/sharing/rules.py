@@ -8,6 +8,7 @@ from typing import Callable, Literal, NamedTuple
 import numpy as np
 
 from otshare import checks
+from otshare.errors import UserError
 
 # POT and otshare.ot are imported by the distances that use them, when a rule is made: the
 # command line builds OTConfig without them (``otshare --help`` stays fast).
@@ -134,21 +135,21 @@ class OTConfig:
         if not checks.active():  # parsing the command line: checked once parsed
             return
         if self.distance not in DISTANCES:
-            raise ValueError(
+            raise UserError(
                 f"sharing distance must be one of {', '.join(DISTANCES)}; got {self.distance!r}"
             )
         if self.features not in ("obs", "position"):
-            raise ValueError(f"sharing features must be obs or position; got {self.features!r}")
+            raise UserError(f"sharing features must be obs or position; got {self.features!r}")
         if self.n_projections < 1:
-            raise ValueError(f"n_projections must be >= 1, got {self.n_projections}")
+            raise UserError(f"n_projections must be >= 1, got {self.n_projections}")
         if not self.sinkhorn_reg > 0:
-            raise ValueError(f"sinkhorn_reg must be > 0, got {self.sinkhorn_reg}")
+            raise UserError(f"sinkhorn_reg must be > 0, got {self.sinkhorn_reg}")
         if not self.max_weight > 0:
-            raise ValueError(f"max_weight must be > 0, got {self.max_weight}")
+            raise UserError(f"max_weight must be > 0, got {self.max_weight}")
         if self.direction_pool < 0:
-            raise ValueError(f"direction_pool must be >= 0, got {self.direction_pool}")
+            raise UserError(f"direction_pool must be >= 0, got {self.direction_pool}")
         if self.normalise not in ("none", "partners"):
-            raise ValueError(f"ot normalise must be none or partners; got {self.normalise!r}")
+            raise UserError(f"ot normalise must be none or partners; got {self.normalise!r}")
 
 
 SharingConfig = OTConfig
@@ -319,7 +320,7 @@ class CDSConfig:
         if not checks.active():  # parsing the command line: checked once parsed
             return
         if not 0.0 <= self.quantile <= 1.0:
-            raise ValueError(f"cds quantile must be in [0, 1], got {self.quantile}")
+            raise UserError(f"cds quantile must be in [0, 1], got {self.quantile}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -337,11 +338,11 @@ class AlignConfig:
         if not checks.active():  # parsing the command line: checked once parsed
             return
         if not 0.0 < self.floor <= 1.0:
-            raise ValueError(f"align floor must be in (0, 1], got {self.floor}")
+            raise UserError(f"align floor must be in (0, 1], got {self.floor}")
         if not self.max_weight > 0:
-            raise ValueError(f"align max_weight must be > 0, got {self.max_weight}")
+            raise UserError(f"align max_weight must be > 0, got {self.max_weight}")
         if not self.every >= 1:
-            raise ValueError(f"align every must be a whole number >= 1, got {self.every}")
+            raise UserError(f"align every must be a whole number >= 1, got {self.every}")
 
 
 class RuleOptions(NamedTuple):
@@ -492,9 +493,9 @@ def make_rule(name: str, ot: OTConfig = OTConfig(), cds: CDSConfig = CDSConfig()
               align: AlignConfig = AlignConfig()) -> SharingRule:
     """The rule function called ``name`` (a key of ``RULES``), with the options of its kind."""
     if name not in RULES:
-        raise ValueError(f"sharing rule must be one of {', '.join(RULES)}; got {name!r}")
+        raise UserError(f"sharing rule must be one of {', '.join(RULES)}; got {name!r}")
     rule = RULES[name](RuleOptions(ot, cds, align))
     unknown = set(getattr(rule, "needs", ())) - NEEDS
     if not hasattr(rule, "needs") or unknown:
-        raise ValueError(f"rule {name!r} must declare needs, a subset of {sorted(NEEDS)}")
+        raise UserError(f"rule {name!r} must declare needs, a subset of {sorted(NEEDS)}")
     return rule

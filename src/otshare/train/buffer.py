@@ -23,6 +23,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from otshare.errors import UserError
+
 __all__ = ["Transitions", "ReplayBuffers", "init_buffers", "add", "sample", "sample_field"]
 
 
@@ -89,10 +91,10 @@ def init_buffers(
     ``info_width`` float32 values of relabel info per transition. ``ValueError`` if they would
     need more memory than the machine has (checked before anything is allocated)."""
     if capacity < 1:
-        raise ValueError(f"buffer capacity must be >= 1, got {capacity}")
+        raise UserError(f"buffer capacity must be >= 1, got {capacity}")
     need, have = buffer_bytes(n_tasks, capacity, obs_shape, obs_dtype, info_width), machine_memory()
     if have is not None and need > have:
-        raise ValueError(
+        raise UserError(
             f"replay buffers of {capacity} transitions for each of {n_tasks} tasks would need "
             f"{need / 2**30:.1f} GiB, more than this machine's {have / 2**30:.1f} GiB; lower "
             "the buffer size (e.g. --sac.buffer-size)")
@@ -148,7 +150,7 @@ def _indices(
     buffers: ReplayBuffers, n_batches: int, batch_size: int, rng: np.random.Generator
 ) -> np.ndarray:
     if buffers.size == 0:
-        raise ValueError("cannot sample from empty buffers: add transitions first")
+        raise UserError("cannot sample from empty buffers: add transitions first")
     return rng.integers(0, buffers.size, size=(n_batches, batch_size))
 
 

@@ -33,6 +33,7 @@ import numpy as np
 
 from otshare.agents.registry import learner_of
 from otshare.config import TrainConfig, save_config
+from otshare.errors import UserError
 from otshare.provenance import command_line, machine_info
 from otshare.seeds import env_seed
 from otshare.sharing import make_rule
@@ -85,10 +86,10 @@ def relabel_of(config: TrainConfig) -> Relabel | None:
 
 
 def check_run(config: TrainConfig) -> None:
-    """Raise ``ValueError`` if ``config`` cannot train: a JAX platform that cannot start, an
-    unknown task, tasks whose spaces differ (for learners that share), or relabelling asked of a
-    task that cannot (the checks ``train`` makes before it writes anything)."""
-    check_platform()
+    """Raise ``ValueError`` if ``config`` cannot train: an unknown task, tasks whose spaces
+    differ (for learners that share), or relabelling asked of a task that cannot (the checks
+    ``train`` makes before it writes anything; the JAX platform is checked apart,
+    :func:`~otshare.train.platform.check_platform`)."""
     specs = config.task_specs
     envs = [make_task_env(s) for s in specs]
     try:
@@ -180,7 +181,7 @@ def finish(paths: RunPaths, rows: list[dict], labels: list[str], progress: bool,
 # --------------------------------------------------------------------------- entry points
 def _refuse_existing(paths: RunPaths) -> None:
     if paths.root.exists() and not paths.root.is_dir():
-        raise ValueError(f"--out {paths.root} is a file; give a directory to create (or an empty one)")
+        raise UserError(f"--out {paths.root} is a file; give a directory to create (or an empty one)")
     if paths.checkpoint.exists() or paths.metrics.exists():
         if run_dir.is_finished(paths.root):
             raise FileExistsError(f"{paths.root} already holds a finished run; choose another "

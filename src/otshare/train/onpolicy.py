@@ -21,6 +21,7 @@ import numpy as np
 
 from otshare.agents.networks import spec_from_env
 from otshare.agents.registry import learner_of
+from otshare.errors import UserError
 from otshare.seeds import env_seed
 from otshare.train import run_dir
 from otshare.train.evaluation import evaluate_task
@@ -62,7 +63,7 @@ def train_task(learner: ModuleType, env_id_or_env, hp, seed: int = 0,
     """
     total_steps = DEFAULT_STEPS if total_steps is None else int(total_steps)
     if total_steps <= 0:
-        raise ValueError(f"total_steps must be > 0, got {total_steps}")
+        raise UserError(f"total_steps must be > 0, got {total_steps}")
     if isinstance(env_id_or_env, str):
         from otshare.envs import make_env
 

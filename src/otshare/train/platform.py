@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 
+from otshare.errors import UserError
+
 __all__ = ["check_platform"]
 
 
@@ -20,5 +22,5 @@ def check_platform() -> str:
         asked = os.environ.get("JAX_PLATFORMS")
         what = f"the platform JAX_PLATFORMS={asked!r} asks for" if asked else "a platform"
         detail = f"{type(err).__name__}: {err}".strip().rstrip(":").splitlines()[0]
-        raise ValueError(f"JAX cannot start {what} ({detail}); unset JAX_PLATFORMS or set it "
+        raise UserError(f"JAX cannot start {what} ({detail}); unset JAX_PLATFORMS or set it "
                          "to cpu, or install JAX for that platform") from None

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from otshare.errors import UserError
 from otshare.seeds import eval_seed
 from otshare.train.evaluation import play_episode
 from otshare.train.run_dir import RunPaths, read_run_config
@@ -44,7 +45,7 @@ def _task_indices(tasks: tuple[str, ...], task: str | None) -> list[int]:
     hits = [i for i, t in enumerate(tasks) if t == task]
     if not hits:
         listed = "; ".join(f"{i}: {t}" for i, t in enumerate(tasks))
-        raise ValueError(f"--task {task!r} is not a task of this run; give its index or its "
+        raise UserError(f"--task {task!r} is not a task of this run; give its index or its "
                          f"name as written in the run ({listed})")
     return hits[:1]
 
@@ -70,12 +71,12 @@ def evaluate_run(run: Path, task: str | None = None, episodes: int = 10, greedy:
     from otshare.train.policy import load_policy
 
     if episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+        raise UserError(f"--episodes must be >= 1, got {episodes}")
     check_platform()
     paths = RunPaths(Path(run))
     config = read_run_config(paths)
     if render is not None and render.exists() and not render.is_dir():
-        raise ValueError(f"--render {render} is a file; give a folder for the GIFs")
+        raise UserError(f"--render {render} is a file; give a folder for the GIFs")
     scores = []
     for i in _task_indices(config.tasks, task):
         spec = config.task_specs[i]

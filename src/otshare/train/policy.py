@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from otshare.agents.registry import learner_of, restore_states
+from otshare.errors import UserError
 from otshare.train.run_dir import DamagedFile, RunPaths, load_pickle, read_run_config
 
 __all__ = ["load_learner_state", "load_policy"]
@@ -29,7 +30,7 @@ def load_learner_state(run_dir: Path, task_index: int):
         raise FileNotFoundError(f"{paths.root} is not a run directory (no config.json)")
     config = read_run_config(paths)
     if not 0 <= task_index < len(config.tasks):
-        raise ValueError(f"task_index must be in 0..{len(config.tasks) - 1}, got {task_index}")
+        raise UserError(f"task_index must be in 0..{len(config.tasks) - 1}, got {task_index}")
     if learner_of(config).kind == "rollout":  # each task's state in a file of its own
         path = paths.learner_state(task_index)
         if not path.is_file():
@@ -75,7 +76,7 @@ def load_policy(
     def policy(obs) -> int:
         if isinstance(obs, dict):
             if "image" not in obs:
-                raise ValueError(f"a dict observation needs an 'image' entry (MiniGrid's); got "
+                raise UserError(f"a dict observation needs an 'image' entry (MiniGrid's); got "
                                  f"{sorted(obs)}: wrap the env with otshare.envs.make_env")
             obs = obs["image"]
         key[0], sub = jax.random.split(key[0])

@@ -42,6 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from otshare.agents.config import updates_due
+from otshare.errors import UserError
 from otshare.sharing.labels import Relabel, label_shared, record_info
 from otshare.sharing.rules import RuleInputs, SharingRule
 from otshare.train.buffer import Transitions, add, sample, sample_field
@@ -534,7 +535,7 @@ def features(values: np.ndarray, kind: str) -> np.ndarray:
     """(tasks, B, F) float32 features from a sampled ``feature_field(kind)`` array."""
     if kind == "position":
         if np.isnan(values).any():
-            raise ValueError(
+            raise UserError(
                 "features=position needs tasks that report info['agent_pos']; use features=obs"
             )
         return values

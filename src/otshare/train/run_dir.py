@@ -35,6 +35,8 @@ import time
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from otshare.errors import UserError
+
 __all__ = ["CHECKPOINT_VERSION", "METRICS_COLUMNS", "ROLLOUT_COLUMNS", "SHARE_COLUMNS",
            "TIMING_COLUMNS", "DamagedFile", "RunPaths", "is_finished", "load_checkpoint",
            "load_pickle", "mark_finished",
@@ -160,7 +162,7 @@ def read_run_config(paths: RunPaths):
     try:
         data = json.loads(paths.config.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{paths.config} is damaged ({err}); it is the run's saved config, "
+        raise UserError(f"{paths.config} is damaged ({err}); it is the run's saved config, "
                          "so the run cannot be continued: train again into another --out") from None
     return config_from_dict(data, str(paths.config))
 
@@ -245,7 +247,7 @@ def save_checkpoint(paths: RunPaths, payload: dict) -> None:
     save_pickle(paths.checkpoint, payload)
 
 
-class DamagedFile(ValueError):
+class DamagedFile(UserError):
     """A run folder's pickled file that cannot be read back (truncated, overwritten, or written
     by other code); its message says what to do."""
 
@@ -271,6 +273,6 @@ def load_checkpoint(paths: RunPaths) -> dict:
         f"--resume again (it restarts {paths.root} from the start and rewrites metrics.csv), or "
         "keep this folder and train into another --out")
     if not isinstance(payload, dict) or payload.pop("version", None) != CHECKPOINT_VERSION:
-        raise ValueError(f"{paths.checkpoint} was written by another otshare version; train "
+        raise UserError(f"{paths.checkpoint} was written by another otshare version; train "
                          "into another --out (or delete checkpoint.pkl to restart this run)")
     return payload

@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 
 from otshare.config import TaskSpec
+from otshare.errors import UserError
 
 __all__ = ["make_task_env", "check_spaces", "agent_position", "episode_success"]
 
@@ -21,20 +22,20 @@ def check_spaces(envs: list[gym.Env], labels: list[str]) -> tuple[gym.Space, gym
     """The common observation and action spaces; ``ValueError`` naming the first mismatch."""
     obs_space, act_space = envs[0].observation_space, envs[0].action_space
     if not isinstance(act_space, gym.spaces.Discrete):
-        raise ValueError(f"task {labels[0]!r} has action space {act_space}; otshare needs Discrete")
+        raise UserError(f"task {labels[0]!r} has action space {act_space}; otshare needs Discrete")
     if not isinstance(obs_space, gym.spaces.Box):
-        raise ValueError(
+        raise UserError(
             f"task {labels[0]!r} has observation space {obs_space}; otshare needs a Box "
             "(MiniGrid's dict observation is reduced to its image automatically)"
         )
     for env, label in zip(envs[1:], labels[1:]):
         if env.observation_space != obs_space:
-            raise ValueError(
+            raise UserError(
                 f"tasks {labels[0]!r} and {label!r} have different observation spaces "
                 f"({obs_space} vs {env.observation_space}); sharing needs equal spaces"
             )
         if env.action_space != act_space:
-            raise ValueError(
+            raise UserError(
                 f"tasks {labels[0]!r} and {label!r} have different action spaces "
                 f"({act_space} vs {env.action_space}); e.g. OTShare rooms use 3 navigation "
                 "actions by default, stock MiniGrid 7 (make ours with actions=all)"

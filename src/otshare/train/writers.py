@@ -12,6 +12,7 @@ import math
 from collections.abc import Callable
 from typing import Any, Protocol
 
+from otshare.errors import UserError
 from otshare.train import run_dir
 
 __all__ = ["Callback", "Writer", "make_writers", "tensorboard_class"]
@@ -59,7 +60,7 @@ def tensorboard_class():
     try:
         from tensorboardX import SummaryWriter
     except ImportError:
-        raise ValueError("--tensorboard needs tensorboardX: pip install 'otshare[tensorboard]' "
+        raise UserError("--tensorboard needs tensorboardX: pip install 'otshare[tensorboard]' "
                          "(or pip install tensorboardX)") from None
     return SummaryWriter
 

@@ -13,13 +13,13 @@ get the report's own verdicts.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from otshare.experiments import aggregate as agg
-from otshare.experiments.report.pairs import cell, diff_or_point
+from otshare.experiments.report.pairs import cell
 from otshare.experiments.report.verdicts import (
     ALONE_TEXT,
     MARGIN,
@@ -59,7 +59,8 @@ def matched_name(names: Sequence[str], updates: int | None = None) -> str | None
 
 def stronger_baseline(aucs: Mapping[str, np.ndarray], matched: str | None) -> str:
     """``none``, or the matched baseline where its mean AUC is higher than ``none``'s."""
-    if matched is not None and matched in aucs and aucs[matched].mean() > aucs["none"].mean():
+    if matched not in (None, "none") and matched in aucs and (
+            aucs[matched].mean() > aucs["none"].mean()):
         return matched
     return "none"
 
@@ -80,19 +81,20 @@ class Alone:
                 "stronger_baseline": self.stronger, "verdict": self.verdict}
 
 
-def alone_of(auc: np.ndarray, aucs: Mapping[str, np.ndarray], matched: str | None,
-             margin: float = MARGIN) -> Alone:
-    """The :class:`Alone` of a sharing rule with per-run AUCs ``auc`` (runs x tasks), against
-    ``aucs["none"]`` and ``aucs[matched]`` (the baselines' per-run AUCs)."""
-    none = aucs["none"]
+def alone_of(name: str, aucs: Mapping[str, np.ndarray], matched: str | None,
+             diff: Callable[[str, str], agg.CI], margin: float = MARGIN) -> Alone:
+    """The :class:`Alone` of the sharing rule ``name`` from the arms' per-run AUCs (``aucs``,
+    runs x tasks each, ``none`` among them), the matched baseline's name (None without one)
+    and ``diff(a, b)``, the CI of arm ``a``'s mean AUC minus arm ``b``'s (the report's pairwise
+    differences, so both tables give one interval per pair)."""
     other = aucs.get(matched) if matched is not None else None
-    seeds = min(len(auc), len(none), len(other) if other is not None else len(none))
-    enough = seeds >= MIN_SEEDS
-    vs_none = diff_or_point(auc, none, enough)
-    vs_matched = None if other is None else diff_or_point(auc, other, enough)
+    seeds = min(len(aucs[name]), len(aucs["none"]),
+                len(other) if other is not None else len(aucs["none"]))
+    vs_none = diff(name, "none")
+    vs_matched = None if other is None else diff(name, matched)
     stronger = stronger_baseline(aucs, matched)
-    verdict = (against_alone(vs_none, vs_matched, stronger != "none", margin) if enough
-               else not_computed(seeds))
+    verdict = (against_alone(vs_none, vs_matched, stronger != "none", margin)
+               if seeds >= MIN_SEEDS else not_computed(seeds))
     return Alone(vs_none, vs_matched, stronger, verdict)
 
 
@@ -113,19 +115,25 @@ def qualified(verdict: str, x: str, y: str, alone: Mapping[str, Alone],
     if rule is None or rule not in alone or verdict != f"{rule} > none":
         return verdict
     a = alone[rule]
-    if a.vs_matched is None or a.vs_matched.low > 0:
-        return verdict
+    if a.stronger == "none" or a.vs_matched is None or a.vs_matched.low > 0:
+        return verdict  # beaten is the stronger baseline (none), or both are
     return (f"{verdict}, not beyond as many own-data updates ({rule} - {matched}: "
             f"{compare_pair(a.vs_matched, rule, matched)})")
 
 
 def alone_table(alone: Mapping[str, Alone], matched: str | None) -> tuple[list, list, str]:
     """The report's table of the sharing rules against training alone: header, rows, caption."""
-    header = ["rule", "AUC - none [95% CI]",
-              f"AUC - {matched or 'matched none'} [95% CI]", "stronger baseline", "verdict"]
-    rows = [[name, cell(a.vs_none), "not run" if a.vs_matched is None else cell(a.vs_matched),
-             a.stronger, a.verdict] for name, a in alone.items()]
-    which = (f"{matched} is none with as many own-data updates per round as a sharing round "
-             "makes" if matched else "no matched baseline was run (compare runs it unless "
-             "--no-matched): a gain over none may be the sharing rounds' extra updates")
+    if matched == "none":  # a sharing round makes no more updates than none: one baseline
+        header = ["rule", "AUC - none [95% CI]", "verdict"]
+        rows = [[name, cell(a.vs_none), a.verdict] for name, a in alone.items()]
+        which = ("a sharing round makes as many updates as none's here (--share-update mixed), "
+                 "so none is the matched baseline")
+    else:
+        header = ["rule", "AUC - none [95% CI]",
+                  f"AUC - {matched or 'matched none'} [95% CI]", "stronger baseline", "verdict"]
+        rows = [[name, cell(a.vs_none), "not run" if a.vs_matched is None else cell(a.vs_matched),
+                 a.stronger, a.verdict] for name, a in alone.items()]
+        which = (f"{matched} is none with as many own-data updates per round as a sharing round "
+                 "makes" if matched else "no matched baseline was run (compare runs it unless "
+                 "--no-matched): a gain over none may be the sharing rounds' extra updates")
     return header, rows, f"sharing against training alone: {ALONE_TEXT} (margin {MARGIN}); {which}"

@@ -26,7 +26,6 @@ listed as repeats. The same numbers go to ``compare.json`` beside the plan.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -36,16 +35,10 @@ import numpy as np
 
 from otshare.agents.registry import learner_of
 from otshare.config import config_from_dict
+from otshare.errors import UserError
 from otshare.experiments import aggregate as agg
 from otshare.experiments.comparison import COMPARE_FILE, MIN_TASKS, RUNS_DIR, arm_of
-from otshare.experiments.report.alone import (
-    Alone,
-    alone_of,
-    alone_table,
-    matched_name,
-    qualified,
-    stronger_baseline,
-)
+from otshare.experiments.report.alone import alone_table
 from otshare.experiments.report.common import (
     Run,
     _curve,
@@ -59,10 +52,20 @@ from otshare.experiments.report.common import (
     save_figure,
 )
 from otshare.experiments.report.costs import RunCost, run_cost
-from otshare.experiments.report.field import IMPROVEMENT_TEXT, improvement_rows, plot_profiles
+from otshare.experiments.report.field import (
+    IMPROVEMENT_TEXT,
+    improvement_rows,
+    plot_profiles,
+)
+from otshare.experiments.report.judge import (
+    Judgement,
+    Protection,
+    judge,
+    protection_of,
+    sharing_updates_of,
+)
 from otshare.experiments.report.pairs import cell as _cell
 from otshare.experiments.report.pairs import ci_of as _ci
-from otshare.experiments.report.pairs import diff_or_point as _diff_or_point
 from otshare.experiments.report.pairs import pair_of
 from otshare.experiments.report.verdicts import (
     COMPARE_VERDICT_TEXT,
@@ -70,8 +73,6 @@ from otshare.experiments.report.verdicts import (
     MIN_SEEDS,
     PROTECT_TEXT,
     compare_pair,
-    not_computed,
-    protects,
 )
 from otshare.experiments.report.weights import (
     CONSTANT_WEIGHT_RULES,
@@ -162,75 +163,20 @@ def _without_band(curve: agg.Curve) -> agg.Curve:
     return dataclasses.replace(curve, low=nan, high=nan)
 
 
-def _first_arm(arms: dict[str, ArmResults], rule: str) -> ArmResults | None:
-    """The arm called ``rule``, else the first arm of that rule (any reward label), else None."""
-    if rule in arms:
-        return arms[rule]
-    return next((a for a in arms.values() if a.rule == rule), None)
-
-
-@dataclass(frozen=True)
-class Protection:
-    """The protection verdict of one rule: per task its AUC minus the baseline's (the stronger
-    of ``none`` and the matched ``none-Mx``), the verdict of
-    :func:`~otshare.experiments.report.verdicts.protects`, how many tasks are shown not hurt,
-    and the rule's mean AUC minus ``full``'s with its pairwise verdict (None for ``full``
-    itself or without a ``full`` arm)."""
-
-    per_task: list[agg.CI]
-    verdict: str
-    tasks_shown_not_hurt: int | None  # None: not computed (too few seeds)
-    gain_over_full: agg.CI | None
-    gain_verdict: str | None
-
-    def as_json(self) -> dict:
-        return {"per_task": [d.__dict__ for d in self.per_task], "verdict": self.verdict,
-                "tasks_shown_not_hurt": self.tasks_shown_not_hurt or 0,
-                "gain_over_full": None if self.gain_over_full is None
-                else self.gain_over_full.__dict__,
-                "gain_verdict": self.gain_verdict}
-
-
-def protection_of(name: str, auc: np.ndarray, none_auc: np.ndarray,
-                  full_auc: np.ndarray | None, tasks: Sequence[str],
-                  full_name: str = "full") -> Protection:
-    """The :class:`Protection` of the arm ``name`` from per-run AUCs (runs x tasks): its own,
-    the baseline's (``none_auc``: the stronger of ``none`` and the matched baseline) and
-    ``full``'s (None for ``full`` itself or when there is none; the arm called ``full_name``);
-    ``tasks`` names the columns. A pure function of the AUCs, so arms run in separate
-    comparisons of one plan (scripts/merge_compare.py) get the report's own verdicts."""
-    seeds = min(len(auc), len(none_auc))
-    enough = seeds >= MIN_SEEDS
-    per_task = [_diff_or_point(auc[:, t:t + 1], none_auc[:, t:t + 1], enough)
-                for t in range(len(tasks))]
-    verdict, shown = protects(per_task, tasks) if enough else (not_computed(seeds), None)
-    gain, gain_verdict = ((None, None) if full_auc is None
-                          else pair_of(auc, full_auc, name, full_name))
-    return Protection(per_task, verdict, shown, gain, gain_verdict)
-
-
-def _protection(doc: _Doc, arms: dict[str, ArmResults], tasks: Sequence[str],
-                baseline: str | None, skip: Sequence[str]) -> dict:
-    """The protection table: :func:`protection_of` for every arm but the baselines (``skip``),
-    against ``baseline`` (the stronger of ``none`` and the matched baseline), with the gain over
-    ``full`` beside it; its numbers, or {} without a ``none`` arm."""
-    if baseline is None:
-        return {}
-    base, full = arms[baseline], _first_arm(arms, "full")
+def _protection(doc: _Doc, verdicts: Judgement, tasks: Sequence[str]) -> dict:
+    """The protection table of :func:`~otshare.experiments.report.judge.judge`'s verdicts
+    (every arm but the baselines, against the stronger baseline, with the gain over ``full``
+    beside it); its numbers, or {} without a ``none`` arm."""
+    baseline = verdicts.baseline
     names = [short_task(t, True) for t in tasks]
     rows, data = [], {}
-    for a in arms.values():
-        if a.name in skip:
-            continue
-        other = None if full is None or a is full else full.auc
-        p = protection_of(a.name, a.auc, base.auc, other, names,
-                          full.name if full is not None else "full")
+    for name, p in verdicts.protection.items():
         shown = ("-" if p.tasks_shown_not_hurt is None
                  else f"{p.tasks_shown_not_hurt} of {len(tasks)}")
         gain = ("-" if p.gain_over_full is None
                 else f"{_cell(p.gain_over_full)}: {p.gain_verdict}")
-        rows.append([a.name] + [_cell(d) for d in p.per_task] + [p.verdict, shown, gain])
-        data[a.name] = p.as_json()
+        rows.append([name] + [_cell(d) for d in p.per_task] + [p.verdict, shown, gain])
+        data[name] = p.as_json()
     if rows:
         doc.table(["rule"] + [f"{i}: {n} - {baseline}" for i, n in enumerate(names)]
                   + ["protection", "tasks shown not hurt", "AUC - full's [95% CI]"], rows,
@@ -322,15 +268,10 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
     doc.table(["rule"] + [f"{i}: {short_task(t, True)}" for i, t in enumerate(tasks)], per_task,
               "AUC per task [95% CI over seeds]")
     aucs = {name: a.auc for name, a in arms.items()}
-    matched = matched_name(list(arms), _sharing_updates(plan))
-    alone = _alone(arms, aucs, matched)
-    pairs = []
-    data["pairs"] = {}
-    for x, y in itertools.combinations(list(arms), 2):
-        d, v = pair_of(arms[x].auc, arms[y].auc, x, y)
-        v = qualified(v, x, y, alone, matched)
-        pairs.append((f"{x} - {y}", _cell(d), v))
-        data["pairs"][f"{x} - {y}"] = {"ci": d.__dict__, "verdict": v}
+    verdicts = judge(aucs, [short_task(t, True) for t in tasks], sharing_updates_of(plan))
+    pairs = [(pair, _cell(d), v) for pair, (d, v) in verdicts.pairs.items()]
+    data["pairs"] = {pair: {"ci": d.__dict__, "verdict": v}
+                     for pair, (d, v) in verdicts.pairs.items()}
     if pairs:
         doc.table(("pair", "AUC difference [95% CI]", "verdict"), pairs,
                   f"pairwise on the AUC: {COMPARE_VERDICT_TEXT} (margin {MARGIN}); not computed "
@@ -340,14 +281,12 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
     if improvement:
         doc.table(("pair", "probability of improvement [95% CI]"), improvement,
                   f"probability of improvement on the AUC: {IMPROVEMENT_TEXT}")
-    if alone:
-        header, rows, caption = alone_table(alone, matched)
+    if verdicts.alone:
+        header, rows, caption = alone_table(verdicts.alone, verdicts.matched)
         doc.table(header, rows, caption)
-        data["alone"] = {name: a.as_json() for name, a in alone.items()}
-    baseline = stronger_baseline(aucs, matched) if "none" in arms else None
-    data["baseline"] = baseline
-    data["protection"] = _protection(doc, arms, tasks, baseline,
-                                     [n for n in ("none", matched) if n])
+        data["alone"] = {name: a.as_json() for name, a in verdicts.alone.items()}
+    data["baseline"] = verdicts.baseline
+    data["protection"] = _protection(doc, verdicts, tasks)
     data["profiles"] = plot_profiles(doc, root, aucs, figure_prefix)
     weights = plot_weights(doc, root, arms, tasks, group_ids, figure_prefix)
     if weights:
@@ -374,26 +313,6 @@ def _seeds_cell(a: ArmResults) -> str:
     seeds = [r.seed for r in a.runs]
     return str(len(seeds)) if seeds == list(range(len(seeds))) else \
         f"{len(seeds)} ({', '.join(map(str, seeds))})"
-
-
-def _sharing_updates(plan: dict) -> int | None:
-    """The updates a sharing round makes per agent in the plan's base config
-    (``sharing_updates``), the ``M`` of its matched baseline; None where the base cannot be
-    read."""
-    try:
-        return config_from_dict(plan.get("base", {})).sharing_updates
-    except ValueError:
-        return None
-
-
-def _alone(arms: dict[str, ArmResults], aucs: dict[str, np.ndarray],
-           matched: str | None) -> dict[str, Alone]:
-    """Every sharing rule's :class:`~otshare.experiments.report.alone.Alone` (none without a
-    ``none`` arm)."""
-    if "none" not in arms:
-        return {}
-    return {name: alone_of(a.auc, aucs, matched) for name, a in arms.items()
-            if a.rule != "none"}
 
 
 def _title(plan: dict) -> str:
@@ -428,7 +347,7 @@ def learner_summary(base: dict) -> str:
 def _command_lines(plan: dict) -> list[str]:
     """The header's commands: every invocation that trained into the folder, in order (one
     line where there was one), so the seeds and rules shown are those the commands asked for."""
-    history = plan.get("invocations") or [{"command": plan.get("command", [])}]
+    history = plan.get("command_history") or [{"command": plan.get("command", [])}]
     texts = list(dict.fromkeys(" ".join(h.get("command") or []) for h in history))
     if len(texts) == 1:
         return [f"- command: `{texts[0]}`"]
@@ -462,7 +381,7 @@ def build_compare_report(root: Path) -> Path:
         raise FileNotFoundError(f"{plan_path} cannot be read ({err}); is {root} the --out of "
                                 "`otshare compare`?") from None
     if len(plan.get("tasks", [])) < MIN_TASKS:
-        raise ValueError(f"{plan_path} is a comparison of {len(plan.get('tasks', []))} task(s); "
+        raise UserError(f"{plan_path} is a comparison of {len(plan.get('tasks', []))} task(s); "
                          "a comparison needs at least 2 tasks (otshare compare refuses fewer "
                          "now): report its runs one by one with otshare report RUN_DIR")
     arms, unfinished = load_arms(root, plan.get("arms", []), plan.get("base"))

@@ -14,7 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from otshare.experiments import aggregate as agg
-from otshare.experiments.report.common import N_BOOT, _Doc, _plt, arm_colour, save_figure
+from otshare.experiments.report.common import (
+    N_BOOT,
+    _Doc,
+    _plt,
+    arm_colour,
+    save_figure,
+)
 from otshare.experiments.report.pairs import cell, improvement_or_point
 from otshare.experiments.report.verdicts import MIN_SEEDS
 

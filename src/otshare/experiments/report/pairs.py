@@ -14,7 +14,12 @@ import numpy as np
 
 from otshare.experiments import aggregate as agg
 from otshare.experiments.report.common import N_BOOT, _diff
-from otshare.experiments.report.verdicts import MARGIN, MIN_SEEDS, compare_pair, not_computed
+from otshare.experiments.report.verdicts import (
+    MARGIN,
+    MIN_SEEDS,
+    compare_pair,
+    not_computed,
+)
 
 __all__ = ["cell", "ci_of", "diff_or_point", "improvement_or_point", "pair_of"]
 

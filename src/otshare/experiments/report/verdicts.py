@@ -41,12 +41,12 @@ PROTECT_TEXT = (
 protection: with wide intervals nothing is shown either way."""
 
 ALONE_TEXT = (
-    "a sharing rule helps if the CI of its AUC minus none's and of its AUC minus the matched "
-    "baseline's (none with as many own-data updates per round as a sharing round makes) both lie "
-    "above 0; it is behind training alone if the CI of its difference with the stronger baseline "
-    "(the one with the higher mean AUC) lies below 0; it gains only by its extra updates if it "
-    "beats none but not the matched baseline; level with training alone if the CI of its "
-    "difference with the stronger baseline lies inside (-margin, margin); else inconclusive")
+    "the stronger baseline is the one of none and the matched baseline (none with as many "
+    "own-data updates per round as a sharing round makes) with the higher mean AUC; a sharing "
+    "rule helps if the CI of its AUC minus the stronger baseline's lies above 0, is behind "
+    "training alone if it lies below 0, gains only by its extra updates if it beats none but "
+    "not the stronger matched baseline, is level with training alone if the CI lies inside "
+    "(-margin, margin); else inconclusive")
 """The verdict of a sharing rule against training alone (:func:`against_alone`), in words."""
 
 VERDICT_TEXTS: dict[str, str] = {
@@ -137,12 +137,15 @@ def against_alone(vs_none: agg.CI, vs_matched: agg.CI | None, matched_is_stronge
                   margin: float = MARGIN) -> str:
     """The verdict of a sharing rule against training alone (:data:`ALONE_TEXT`) from the CIs of
     its AUC minus ``none``'s and minus the matched baseline's (None where the comparison has
-    none: the verdict then says that it was not checked): ``helps``, ``gains only by its extra
-    updates``, ``behind training alone``, ``level with training alone`` or ``inconclusive``.
+    none: the verdict then says that it was not checked), judged against the stronger of the
+    two: ``helps``, ``behind training alone``, ``gains only by its extra updates``, ``level with
+    training alone`` or ``inconclusive``.
 
     >>> up, flat, down = agg.CI(0.1, 0.05, 0.15), agg.CI(0.0, -0.01, 0.01), agg.CI(-.1, -.2, -.05)
     >>> against_alone(up, up, True), against_alone(up, flat, True), against_alone(up, down, True)
     ('helps', 'gains only by its extra updates', 'behind training alone')
+    >>> against_alone(up, flat, False)  # the extra updates do worse: none is the one to beat
+    'helps'
     >>> against_alone(down, flat, False), against_alone(flat, up, False)
     ('behind training alone', 'level with training alone')
     >>> against_alone(up, None, False)
@@ -151,12 +154,12 @@ def against_alone(vs_none: agg.CI, vs_matched: agg.CI | None, matched_is_stronge
     if vs_matched is None:
         verdict = against_alone(vs_none, vs_none, False, margin)
         return f"{verdict} (not checked against as many own-data updates)"
-    if vs_none.low > 0 and vs_matched.low > 0:
-        return "helps"
     stronger = vs_matched if matched_is_stronger else vs_none
+    if stronger.low > 0:
+        return "helps"
     if stronger.high < 0:
         return "behind training alone"
-    if vs_none.low > 0:
+    if vs_none.low > 0:  # above none, not above the stronger matched baseline
         return "gains only by its extra updates"
     if -margin < stronger.low and stronger.high < margin:
         return "level with training alone"
