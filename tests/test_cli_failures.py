@@ -47,7 +47,7 @@ def test_a_failed_run_fails_the_command_and_is_named(tmp_path, otshare):
     (out / "runs" / "none-s0" / "metrics.csv").write_text("task\n")
     proc = otshare("compare", *TWO, *TINY, "--rules", "none", "--seeds", "2", "--out", str(out),
                    "--workers", "1")
-    one_line(proc, "1 run(s) failed and are not in the report: none-s0 (ValueError:", status=1)
+    one_line(proc, "1 run(s) failed and are not in the report: none-s0 (UserError:", status=1)
     assert str(out / "runs" / "none-s0" / "log.txt") in proc.stderr
     assert "report:" in proc.stdout  # the others' report was still written and shown
     text = (out / "compare.md").read_text()

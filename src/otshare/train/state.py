@@ -81,7 +81,8 @@ def make_envs(config, streams: int, seed_of) -> tuple[list, np.ndarray, np.ndarr
 
 def init_state(config, relabel: Relabel | None) -> tuple[RunState, list[str]]:
     """A run's state at step 0: the learners initialised, empty buffers, the envs reset (seeds:
-    :mod:`otshare.seeds`); and the tasks' labels. ``ValueError`` if the tasks' spaces differ."""
+    :mod:`otshare.seeds`); and the tasks' labels. ``ValueError`` if the tasks' spaces differ
+    (:func:`make_envs` checks them)."""
     learner = learner_of(config)
     module, hp = learner.load(), learner.hyper(config)
     specs = config.task_specs
@@ -90,7 +91,7 @@ def init_state(config, relabel: Relabel | None) -> tuple[RunState, list[str]]:
     envs, obs, pos = make_envs(config, streams, lambda i, e: env_seed(config.seed, i, e))
     for k, env in enumerate(envs):
         env.action_space.seed(env_seed(config.seed, k // streams, k % streams))
-    obs_space, act_space = check_spaces(envs[::streams], labels)
+    obs_space, act_space = envs[0].observation_space, envs[0].action_space  # checked there
     spec = spec_from_spaces(obs_space, act_space)
     n = len(labels)
     rng = np.random.default_rng(config.seed)

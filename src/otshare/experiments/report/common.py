@@ -32,8 +32,13 @@ def arm_colour(name: str) -> str | None:
     >>> arm_colour("ot"), arm_colour("none-2x"), arm_colour("ot+zero")
     ('tab:blue', 'black', None)
     """
-    if name.startswith("none-") and name.endswith("x"):
-        return "black"
+    from otshare.experiments.comparison import matched_times
+
+    try:
+        if matched_times(name) is not None:
+            return "black"
+    except ValueError:  # none-1x and the like: not an arm compare makes
+        pass
     return SETUP_COLOURS.get(name)
 
 
