@@ -14,7 +14,8 @@ episodes (the environments reset with :func:`otshare.seeds.eval_seed` of the run
 trainer's evaluation does) and prints one line per episode: ``success`` (a positive return),
 ``failure`` (ended with return 0 before the time limit) or ``time-out`` (truncated), its length,
 and its most frequent action with its share of the episode. A greedy policy whose episodes time
-out on one repeated action is stuck on a no-op or a turn (docs/agents.md, "Advantage learning").
+out on one repeated action is stuck on a no-op or a turn (docs/results/learners-2026-12-24,
+"Advantage learning against greedy spins").
 ``--attr PATH`` (repeatable) adds, per episode, the value of a dotted attribute of the unwrapped
 environment when the episode ended, e.g. ``red_door.is_open`` on RedBlueDoors: whether an agent
 that timed out had opened the red door.

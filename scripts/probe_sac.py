@@ -6,7 +6,7 @@ Q-values for every action, the policy's probabilities and the temperature.
 The episode starts from the run's own evaluation seed for that episode and follows the policy's
 most probable action (as a greedy evaluation does), or with ``--follow q`` the action with the
 highest min(Q1, Q2); so it shows what the critics prefer where the policy goes wrong
-(docs/agents.md: why the rooms' SAC collapses).
+(docs/results/learners-2026-12-24: why the rooms' SAC collapses).
 """
 
 from __future__ import annotations

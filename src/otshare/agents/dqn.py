@@ -97,8 +97,8 @@ def params_tree(state: DQNState, target: bool = False) -> dict:
 
 
 def restore(states: DQNState) -> DQNState:
-    """Stacked states (leading axis: tasks) in the raveled layout. Checkpoints written before
-    2026-12-21 kept the parameters, the target's and the Adam moments as flax trees; each such
+    """Stacked states (leading axis: tasks) in the raveled layout. Checkpoints of the earlier
+    layout kept the parameters, the target's and the Adam moments as flax trees; each such
     tree is raveled per task, in ``ravel_pytree``'s leaf order, which :func:`params_tree`
     undoes (exact: the values are only moved). States already raveled are returned as they are.
     """
@@ -116,9 +116,9 @@ def restore(states: DQNState) -> DQNState:
 def _q(params: jax.Array, obs: jax.Array, spec: EnvSpec, config: DQNConfig) -> jax.Array:
     """The Q values at ``obs`` of the network whose raveled parameters are ``params``."""
     if isinstance(params, Mapping):
-        raise UserError("this DQN state keeps its parameters as a tree, as otshare did before "
-                         "2026-12-21; load it through dqn.restore (the trainer and "
-                         "otshare.train.policy do), which ravels them")
+        raise UserError("this DQN state keeps its parameters as a tree, as earlier otshare "
+                        "versions did; load it through dqn.restore (the trainer and "
+                        "otshare.train.policy do), which ravels them")
     out = _q_net(spec, config).apply(_unravel(spec, config)(params), obs)
     if not config.dueling:
         return out
@@ -186,6 +186,8 @@ def advantage_learning(target: jax.Array, q_target_at_s: jax.Array, action: jax.
     """``target - alpha (max_b Qbar(s, b) - Qbar(s, a))``, the advantage-learning target
     (Bellemare et al. 2016). Shapes (B,), (B, A), (B,) -> (B,).
 
+    Examples
+    --------
     >>> import jax.numpy as jnp
     >>> q = jnp.array([[1.0, 3.0], [2.0, 0.0]])
     >>> [float(x) for x in advantage_learning(jnp.array([1.0, 1.0]), q, jnp.array([0, 0]), 0.5)]

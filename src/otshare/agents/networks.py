@@ -266,9 +266,9 @@ class ConvEncoder(nn.Module):
 
 
 class FlaxConvEncoder(nn.Module):
-    """:class:`ConvEncoder` with flax's own ``nn.Conv`` and ``nn.max_pool``: the encoder before
-    2026-12-18, kept as the reference that ``ConvEncoder`` is tested (tests/agents/test_networks.py)
-    and benchmarked (benchmarks/dqn_update.py) against. Same parameter tree."""
+    """:class:`ConvEncoder` with flax's own ``nn.Conv`` and ``nn.max_pool``: the reference that
+    ``ConvEncoder`` is tested (tests/agents/test_networks.py) and benchmarked
+    (benchmarks/dqn_update.py) against. Same parameter tree."""
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:

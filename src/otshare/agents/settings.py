@@ -8,16 +8,16 @@ name                what
                     thesis experiment uses it
 ``sac-stable``      Table 4.5 without the entropy bonus in the critics' target (SACLite) and
                     with 3-step returns: the learner of otshare's own suites (``rooms``, the
-                    main job's, and ``families``, ``conflict``, ``swap``, ``sizes``), which
+                    main job's, and ``families``, ``conflict``, ``swap``, ``sizes``, ``traps``),
+                    which
                     does not collapse once a room is solved (docs/results/stability-2026-12-18)
-``minigrid-dqn``    for MiniGrid's stock tasks (the ``mt3``/``mt5`` suites' until 2026-12-21):
+``minigrid-dqn``    for MiniGrid's stock tasks (the ``mt3``/``mt5`` suites' before ``minigrid-al``):
                     double/dueling 3-step DQN on MOORE's small CNN, 8 envs per task, an update
                     every 4th env step, 5000 random steps, epsilon over 15k updates (60k steps
                     per task)
 ``minigrid-al``     ``minigrid-dqn`` with the advantage-learning target (alpha 0.9, Bellemare
                     et al. 2016), which keeps its greedy policy from turning on the spot or
-                    repeating a no-op (docs/agents.md, "Advantage learning"); the ``mt3`` and
-                    ``mt5`` suites' since 2026-12-21
+                    repeating a no-op (docs/agents.md); the ``mt3`` and ``mt5`` suites' learner
 ``minigrid-nstep``  SAC for MiniGrid's stock tasks before ``minigrid-dqn``: 5-step returns, a
                     100k buffer and 5000 uniformly random steps before learning; the rest as
                     Table 4.5

@@ -5,7 +5,7 @@ cell and heading are drawn at random on every reset. Only the goal of ``target_c
 episode, with MiniGrid's reward ``1 - 0.9 * step_count / max_steps``; the other goals can be walked
 over and give reward 0. Episodes are truncated after ``max_steps`` (default 200, the thesis horizon).
 
-With ``wrong_goal_ends=True`` (not in the thesis; the ``traps`` suite of issue 18) a goal of
+With ``wrong_goal_ends=True`` (not in the thesis; the ``traps`` suite) a goal of
 another colour ends the episode too, with reward 0: the same step into the same square then ends
 one task rewarded and another not.
 """

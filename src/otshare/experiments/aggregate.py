@@ -124,6 +124,8 @@ def probability_of_improvement(x, y) -> float:
     x, y : array_like, shape (runs_x, tasks) and (runs_y, tasks)
         The methods' scores (a 1-D array is one task); the run counts may differ.
 
+    Examples
+    --------
     >>> probability_of_improvement([[1.0], [2.0]], [[0.0], [2.0]])   # (1 + 1 + 0 + 0.5) / 4
     0.625
     """

@@ -167,6 +167,8 @@ def parse_arms(rules: str | Sequence[str], labels: str | Sequence[str] = ("sourc
     """Arms from ``--rules`` (``RULE`` or ``RULE+LABEL``, comma-separated) crossed with
     ``--share-rewards`` for the rules given without a label; ``none`` once, unlabelled.
 
+    Examples
+    --------
     >>> [a.name for a in parse_arms("none,full,ot+zero", "source,relabel")]
     ['none', 'full', 'full+relabel', 'ot+zero']
     >>> parse_arms("none,none-3x")[1]

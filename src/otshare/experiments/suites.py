@@ -20,31 +20,30 @@ name           what, and where it comes from
                different targets: the same observations, conflicting rewards. The other tasks'
                own rewards (``source``) are wrong for the receiver, ``relabel`` is right.
 ``rooms``      the left and right rooms of thesis Sec. 4.2.1, small budget: the quick default.
-``swap``       held out (issue 18): two families of multi-colour rooms (red and green goal, 9x9
+``swap``       held out: two families of multi-colour rooms (red and green goal, 9x9
                and 10x10) with the targets swapped between them: across families the same
                observations and opposite rewards; within a family one task up to its size.
-``sizes``      held out (issue 18): one task (an empty room, goal bottom left) at three sizes,
+``sizes``      held out: one task (an empty room, goal bottom left) at three sizes,
                7x7, 8x8, 9x9, one group: sharing should clearly help.
-``traps``      held out (issue 18, 2026-12-20): two families of two-goal colour rooms (7x7 and
+``traps``      held out: two families of two-goal colour rooms (7x7 and
                8x8) where the goal of the other colour ends the episode unrewarded, targets red
                and green: across families the same step into the same square ends one task
                rewarded and the other not, so shared data with its own rewards should hurt.
 =============  ===============================================================================
 
-The held-out suites were defined (2026-12-17) before any rule was run on them, from tasks that
-the design suites (``families``, ``conflict``, ``rooms``) do not hold (other room sizes, the green
-target among two goals, the bottom-left corner), so that a rule designed and tuned on those is
-judged on tasks it never saw (docs/protection.md).
+The held-out suites were defined before any rule was run on them, from tasks that the design
+suites (``families``, ``conflict``, ``rooms``) do not hold (other room sizes, the green target
+among two goals, the bottom-left corner), so that a rule designed and tuned on those is judged
+on tasks it never saw (docs/protection.md).
 
-The five suites of otshare's own rooms learn with ``sac-stable`` (since 2026-12-18; before, with
-``thesis``, which collapses on them once a room is solved: docs/results/stability-2026-12-18).
-Pass ``--learner thesis`` to compare on them with Table 4.5's SAC. The ``relabel`` reward label
-needs one-step targets, so on these suites it needs ``--sac.n-step 1``.
+The suites of otshare's own rooms learn with ``sac-stable`` (Table 4.5's SAC, ``thesis``,
+collapses on them once a room is solved: docs/results/stability-2026-12-18). Pass ``--learner
+thesis`` to compare on them with Table 4.5's SAC. The ``relabel`` reward label needs one-step
+targets, so on these suites it needs ``--sac.n-step 1``.
 
-``mt3`` and ``mt5`` learn with ``minigrid-al`` (since 2026-12-21, after its peer benchmark and
-the ``mt3`` comparison with it: docs/results/peer-2026-12-21, docs/results/mt3-2026-12-21);
-before, with ``minigrid-dqn``. A comparison folder made with that one is continued with
-``--learner minigrid-dqn`` (``otshare compare`` names the flag).
+``mt3`` and ``mt5`` learn with ``minigrid-al`` (docs/results/peer-2026-12-21,
+docs/results/mt3-2026-12-21). A comparison folder made with ``minigrid-dqn``, their earlier
+learner, is continued with ``--learner minigrid-dqn`` (``otshare compare`` names the flag).
 """
 
 from __future__ import annotations
@@ -132,16 +131,16 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
                         for c in ("red", "green") for n in (9, 10)),
           ("0+1", "2+3"), "sac-stable", 15_000,
           "held out: same observations, swapped targets across two families of colour rooms",
-          "otshare (held-out suite of issue 18, defined before any run on it)"),
+          "otshare (held-out suite, defined before any rule ran on it)"),
     Suite("sizes", tuple(f"OTShare/EmptyRoom-BottomLeft-v0:size={n}" for n in (7, 8, 9)),
           ("0+1+2",), "sac-stable", 15_000,
           "held out: one empty-room task at three sizes, where sharing should help",
-          "otshare (held-out suite of issue 18, defined before any run on it)"),
+          "otshare (held-out suite, defined before any rule ran on it)"),
     Suite("traps", tuple(f"{_MC}:n_goals=2,target_color={c},size={n},wrong_goal_ends=True"
                          for c in ("red", "green") for n in (7, 8)),
           ("0+1", "2+3"), "sac-stable", 15_000,
           "held out: the other colour's goal is a trap; targets opposite across two families",
-          "otshare (held-out suite of issue 18, defined 2026-12-20 before any run on it)"),
+          "otshare (held-out suite, defined before any rule ran on it)"),
 )}
 """Every built-in suite by name."""
 

@@ -22,7 +22,7 @@ calls it once per round with all pairs, so a distance can share work across them
   counts (weight 1) iff the receiver's ``Q_1(s, a)`` is at least the ``q``-quantile of its
   ``Q_1`` on its own batch, else 0; per sample.
 * ``oracle``: weight 1 between tasks of the same declared group, 0 across (needs groups).
-* ``align``: gradient alignment (issue 18; after PCGrad's conflict test, Yu et al. 2020):
+* ``align``: gradient alignment (after PCGrad's conflict test, Yu et al. 2020):
   ``w = clip(cos(g_own, g_shared) / max(cos(g_own, g_second), floor), 0, max_weight)`` with
   ``g_x`` the receiver's critic-loss gradient on batch ``x`` (its own batch, a second own batch,
   the shared batch with the run's reward label): the analogue of Algorithm 6's

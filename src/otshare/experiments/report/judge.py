@@ -37,6 +37,8 @@ def rule_of(name: str) -> str:
     """The rule of an arm's name: what comes before its label (``+``), its number of updates
     (``-Mx``) or a suffix a merge gave it (``@8``, ``-lite``).
 
+    Examples
+    --------
     >>> [rule_of(n) for n in ("ot", "ot+zero", "none-2x", "align@8", "none-lite")]
     ['ot', 'ot', 'none', 'align', 'none']
     """

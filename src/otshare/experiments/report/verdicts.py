@@ -92,6 +92,8 @@ def compare_pair(ci: agg.CI, a: str, b: str, margin: float = MARGIN) -> str:
     """A comparison's verdict on the CI of ``d = A - B`` (:data:`COMPARE_VERDICT_TEXT`):
     ``"A > B"``, ``"B > A"``, ``"A ~ B"`` or ``"inconclusive"``, with the arms' names.
 
+    Examples
+    --------
     >>> [compare_pair(agg.CI(*ci), "ot", "none") for ci in
     ...  [(0.3, 0.1, 0.5), (-0.3, -0.5, -0.1), (0.0, -0.01, 0.01), (0.0, -0.1, 0.1)]]
     ['ot > none', 'none > ot', 'ot ~ none', 'inconclusive']
