@@ -77,3 +77,10 @@ def test_relabel_needs_one_step_targets_of_the_runs_own_learner():
         TrainConfig(tasks=ROOMS, algo="dqn", share_reward="relabel", dqn=DQNConfig(n_step=3))
     TrainConfig(tasks=ROOMS, algo="dqn", share_reward="relabel", dqn=DQNConfig(n_step=1))
     TrainConfig(tasks=ROOMS, algo="dqn", share_reward="source", sac=SACConfig(n_step=3))
+
+
+@pytest.mark.parametrize("episodes", [0, -1])
+def test_no_evaluation_episodes_is_refused(episodes):
+    """With none, a run would train its whole budget and write NaN evaluations."""
+    with pytest.raises(ValueError, match="eval_episodes must be >= 1"):
+        TrainConfig(tasks=ROOMS, eval_episodes=episodes)

@@ -98,12 +98,16 @@ def _leafwise_reference(config, steps, w):
     return out
 
 
-@pytest.mark.parametrize("frequency, max_norm", [(1, 10.0), (2, 1e-2)])
-def test_the_update_takes_clipped_adam_steps_on_that_loss(frequency, max_norm):
+@pytest.mark.parametrize("frequency, max_norm, tau", [(1, 10.0, 0.2), (2, 1e-2, 1.0),
+                                                      (1, 10.0, 0.5)])
+def test_the_update_takes_clipped_adam_steps_on_that_loss(frequency, max_norm, tau):
     # Four updates from init against the leaf-by-leaf reference, with per-sample weights, one of
     # them 0: the moments, the step count, the Polyak target and its frequency are checked at
-    # every step; with max_norm 1e-2 every gradient is clipped (its norm is about 0.7).
-    config = dataclasses.replace(CFG, target_network_frequency=frequency, max_grad_norm=max_norm)
+    # every step; with max_norm 1e-2 every gradient is clipped (its norm is about 0.7). A tau
+    # other than 0.5 tells the Polyak step's two networks apart (at 0.5 they weigh the same),
+    # and tau 1 with a frequency of 2 is a hard copy every other update.
+    config = dataclasses.replace(CFG, target_network_frequency=frequency, max_grad_norm=max_norm,
+                                 tau=tau)
     w = np.array([1.0, 0.5, 0.0, 2.0, 1.0], np.float32)
     got = dqn.init(jax.random.key(0), SPEC, config)
     for s, (online, target) in enumerate(_leafwise_reference(config, 4, w)):

@@ -54,3 +54,14 @@ def test_a_runs_header_tells_sac_stable_from_thesis():
     stable, thesis = LEARNER_SETTINGS["sac-stable"].hp, LEARNER_SETTINGS["thesis"].hp
     assert "no entropy bonus in the target" in describe(stable)
     assert "entropy" not in describe(thesis) and describe(thesis).startswith("SAC (n-step 1,")
+
+
+def test_the_minigrid_settings_hold_their_documented_values():
+    """Every field that makes minigrid-dqn what docs/agents.md describes (a conv DQN, 8 envs, an
+    update every 4th step, 5000 random steps, epsilon over 15k updates); minigrid-al adds
+    advantage learning 0.9 and nothing else; both evaluate greedily."""
+    want = DQNConfig(encoder="conv", num_envs=8, update_frequency=4, learning_starts=5_000,
+                     exploration_updates=15_000)
+    assert LEARNER_SETTINGS["minigrid-dqn"].hp == want
+    assert LEARNER_SETTINGS["minigrid-al"].hp == dataclasses.replace(want, advantage_learning=0.9)
+    assert LEARNER_SETTINGS["minigrid-dqn"].eval_greedy and LEARNER_SETTINGS["minigrid-al"].eval_greedy

@@ -112,3 +112,15 @@ def test_protection_table_names_the_hurt_task_and_the_gain_over_full(tmp_path, w
     assert gain["low"] > 0 and res["full"]["gain_over_full"] is None
     line = [x for x in text.splitlines() if x.startswith("| ot |") and "protects" in x]
     assert line and "ot > full" in line[0]
+
+
+def test_a_protection_verdict_needs_enough_seeds_of_both_arms():
+    """3 seeds of a rule beside 2 of the baseline: the numbers, no verdict (the smaller count
+    decides)."""
+    from otshare.experiments.report.judge import protection_of
+
+    rule, base = np.full((3, 2), 0.9), np.full((2, 2), 0.1)
+    p = protection_of("ot", rule, base, None, ["a", "b"])
+    assert p.verdict == "not computed (2 seeds; a verdict needs at least 3)"
+    assert p.tasks_shown_not_hurt is None and np.isnan(p.per_task[0].low)
+    assert protection_of("ot", rule, np.full((3, 2), 0.1), None, ["a", "b"]).verdict == "protects"
