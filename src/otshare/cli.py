@@ -482,9 +482,11 @@ def _train_default(argv: list[str]) -> TrainConfig:
     (compare), else TrainConfig(); then --learner's setting (a learner and its defaults); where
     neither a file, a preset nor a suite gives them, the recommended learner for the tasks (if
     no --learner or --algo names one) and, for ``train``, the recommended rule
-    (:func:`_recommended`). Named ones come from :mod:`otshare.experiments.registry`."""
+    (:func:`_recommended`). A preset's and a suite's come from
+    :func:`otshare.experiments.registry.train_defaults`."""
     import dataclasses as dc
 
+    from otshare.agents.settings import learner_setting
     from otshare.config import load_config
     from otshare.experiments import registry
 
@@ -514,7 +516,7 @@ def _train_default(argv: list[str]) -> TrainConfig:
         default = TrainConfig()
     learner = _prescan(argv, "--learner")
     if learner:
-        default = registry.learner(learner).apply(default)
+        default = learner_setting(learner).apply(default)
     algo = _prescan(argv, "--algo")
     if algo in LEARNERS and not LEARNERS[algo].shares and _prescan(argv, "--sharing") is None:
         default = dc.replace(default, algo=algo, sharing="none")  # it trains each task alone

@@ -2,14 +2,14 @@
 
 A preset is a complete :class:`~otshare.config.TrainConfig` (the thesis's name their rule,
 ``ot``, and learner, Table 4.5's SAC, whatever ``otshare train`` recommends without one); command-line flags given with
-``--preset NAME`` override its fields. The command line finds presets through
-:mod:`otshare.experiments.registry`.
+``--preset NAME`` override its fields. :func:`get_preset` is the look-up; the command line lists
+the names through :mod:`otshare.experiments.registry`. Imports no JAX (the command line's
+``--help`` names the presets).
 """
 
 from __future__ import annotations
 
-from otshare.agents.ppo import PPOConfig
-from otshare.agents.sac import SACConfig
+from otshare.agents.config import PPOConfig, SACConfig
 from otshare.config import TrainConfig
 from otshare.experiments.named import pick
 

@@ -1,4 +1,4 @@
-"""The one place to look up a named configuration, by kind and name.
+"""The named configurations by kind: which kinds there are, and the names of each.
 
 * ``preset``: a complete :class:`~otshare.config.TrainConfig` (:mod:`otshare.experiments.presets`);
 * ``suite``: a :class:`~otshare.experiments.suites.Suite` (:mod:`otshare.experiments.suites`);
@@ -10,11 +10,13 @@
 * ``beyond suite``: a suite's entry in the beyond-the-thesis plan
   (:class:`~otshare.experiments.beyond.BeyondSuite`).
 
-The definitions stay beside what they configure (and look themselves up with
-:func:`otshare.experiments.named.pick`, so every miss reads ``unknown suite 'x'; choose one of
-a, b, c``); this module only finds them by kind, and nothing in the experiments imports it.
-:func:`train_defaults` is what the command line asks for the defaults of ``--preset`` and
-``--suite``. The tables are read on first use (their modules import JAX and the agents).
+Each name is looked up in one place, beside its definition: :func:`~otshare.experiments.presets.get_preset`,
+:func:`~otshare.experiments.suites.get_suite`, :func:`~otshare.agents.settings.learner_setting`
+(each miss reads ``unknown suite 'x'; choose one of a, b, c``,
+:func:`otshare.experiments.named.unknown`). This module finds the tables by kind for the command
+line (its ``--help`` and its errors list the names; :func:`train_defaults` gives the defaults of
+``--preset`` and ``--suite``), and nothing in the experiments imports it. The tables are read on
+first use.
 """
 
 from __future__ import annotations
@@ -23,14 +25,10 @@ import dataclasses
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
-from otshare.experiments.named import pick
-
 if TYPE_CHECKING:
-    from otshare.agents.settings import LearnerSetting
     from otshare.config import TrainConfig
-    from otshare.experiments.suites import Suite
 
-__all__ = ["KINDS", "Kind", "learner", "lookup", "names", "preset", "suite", "train_defaults"]
+__all__ = ["KINDS", "Kind", "names", "train_defaults"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,43 +86,22 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
 """Every kind of named configuration, by the word its error message uses."""
 
 
-def _kind(kind: str) -> Kind:
+def names(kind: str) -> tuple[str, ...]:
+    """The names of ``kind`` (a key of :data:`KINDS`), in the order its table lists them."""
     if kind not in KINDS:
         raise KeyError(f"no kind of named configuration {kind!r}; one of {', '.join(KINDS)}")
-    return KINDS[kind]
-
-
-def names(kind: str) -> tuple[str, ...]:
-    """The names of ``kind``, in the order its table lists them."""
-    return tuple(_kind(kind).table())
-
-
-def lookup(kind: str, name: str) -> Any:
-    """The configuration of ``kind`` called ``name``; ``ValueError``
-    (:func:`~otshare.experiments.named.unknown`) if there is none."""
-    return pick(kind, _kind(kind).table(), name)
-
-
-def preset(name: str) -> TrainConfig:
-    """The preset called ``name``."""
-    return lookup("preset", name)
-
-
-def suite(name: str) -> Suite:
-    """The suite called ``name``."""
-    return lookup("suite", name)
-
-
-def learner(name: str) -> LearnerSetting:
-    """The learner setting called ``name`` (a learner and its hyper-parameters)."""
-    return lookup("learner setting", name)
+    return tuple(KINDS[kind].table())
 
 
 def train_defaults(kind: str, name: str) -> TrainConfig:
     """The :class:`~otshare.config.TrainConfig` a ``preset`` or a ``suite`` gives as defaults
     (a suite's: :meth:`~otshare.experiments.suites.Suite.train_config`)."""
     if kind == "preset":
-        return preset(name)
+        from otshare.experiments.presets import get_preset
+
+        return get_preset(name)
     if kind == "suite":
-        return suite(name).train_config()
+        from otshare.experiments.suites import get_suite
+
+        return get_suite(name).train_config()
     raise KeyError(f"a {kind} gives no train defaults; only a preset or a suite does")
