@@ -37,7 +37,7 @@ by leaf (``dqn.DQNState`` now keeps each as one vector);
 parameters after 20 updates (to 1e-5; ``leafwise_max_abs_diff_after_20``). Statistics: the
 floor is the best of its repeats (a floor); ours, the baseline and the trainer's call are
 medians of interleaved repeats. And the trainer's own call, as
-``benchmarks/sac_update.py`` times it for SAC: ``otshare.train.round.replay_steps(dqn).self_step``,
+``benchmarks/sac_update.py`` times it for SAC: ``otshare.train.steps.replay_steps(dqn).self_step``,
 the update ``vmap``-ped over 3 tasks (MT3's), per agent-update (``vmapped3_s``, ratio
 ``vmapped3_ratio``). And what ``minigrid-al``'s advantage-learning target adds (one more
 forward pass of the target network, at ``s``, batched with the one at ``s'``):
@@ -189,7 +189,7 @@ def _inputs(encoder: str, batch: int, n_tasks: int | None = None, advantage_lear
     from otshare.agents import dqn
     from otshare.agents.config import DQNConfig
     from otshare.agents.networks import EnvSpec
-    from otshare.train import round as rnd
+    from otshare.train import steps as rnd
 
     spec = EnvSpec((7, 7, 3), N_ACTIONS, "image", (0.1, 0.2, 0.5))  # MiniGrid's scaling
     config = DQNConfig(encoder=encoder, batch_size=batch, advantage_learning=advantage_learning)
@@ -232,7 +232,7 @@ def vmapped_fn(encoder: str, batch: int, n_tasks: int):
     import jax
 
     from otshare.agents import dqn
-    from otshare.train import round as rnd
+    from otshare.train import steps as rnd
 
     states, batch_, _ = _inputs(encoder, batch, n_tasks)
     self_step = rnd.replay_steps(dqn).self_step

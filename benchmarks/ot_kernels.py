@@ -61,8 +61,7 @@ import ot
 from jax.scipy.special import logsumexp
 
 from otshare.ot import random_directions, sliced_wasserstein_sorted
-from otshare.sharing import OTConfig, make_rule
-from otshare.sharing.rules import rule_inputs
+from otshare.sharing import OTConfig, decide, make_rule, rule_inputs
 from otshare.ot.kernels import (
     cost_matrix_jax,
     sinkhorn_distance_jax,
@@ -252,8 +251,8 @@ def bench_sliced(n, d, L, *, repeats, min_time):
     rule_pool = make_rule("ot", OTConfig(n_projections=L, direction_pool=65_536))
     pairs = rule_inputs(np.stack([x, y]), np.stack([y, x]), np.stack([y, x]))
     funcs = {
-        "train_rule_2pairs": lambda: rule(pairs, gen),
-        "train_rule_pool_2pairs": lambda: rule_pool(pairs, gen),
+        "train_rule_2pairs": lambda: decide(rule, pairs, gen),
+        "train_rule_pool_2pairs": lambda: decide(rule_pool, pairs, gen),
         "pot_p1": lambda: ot.sliced_wasserstein_distance(x, y, n_projections=L, seed=0, p=1),
         "pot_p1_f64": lambda: ot.sliced_wasserstein_distance(x64, y64, n_projections=L, seed=0, p=1),
         "pot_p2": lambda: ot.sliced_wasserstein_distance(x, y, n_projections=L, seed=0),

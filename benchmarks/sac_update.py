@@ -14,7 +14,7 @@ What is compared
   (64, 64), Adam 2e-3, tau 0.05, autotuned alpha), batch 256 of MiniGrid ``7 x 7 x 3`` uint8
   observations, 3 actions, weight 1; inputs already on the device, ``block_until_ready`` at the end
   of every timed block. Also timed, for information: the same call fed NumPy batches (what the
-  trainer passes) and the vmapped update of the trainer (``otshare.train.round.replay_steps(sac).self_step``) per
+  trainer passes) and the vmapped update of the trainer (``otshare.train.steps.replay_steps(sac).self_step``) per
   agent-update at 2 and 6 tasks.
 * **torch**: :class:`TorchSAC` below, a CleanRL-style (``sac_atari.py``) PyTorch-eager
   implementation of *exactly* the same update: the same networks (uint8 image -> float32 times the
@@ -474,7 +474,7 @@ def compare(quick: bool, threads: int, include_vmap: bool) -> dict:
             fns[f"torch eager (CleanRL-style), Adam foreach={foreach}"] = torch_fn
     per_call_updates = {name: 1 for name in fns}
     if include_vmap:
-        from otshare.train import round as rnd
+        from otshare.train import steps as rnd
 
         self_step = rnd.replay_steps(sac).self_step
 

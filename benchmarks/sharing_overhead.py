@@ -29,7 +29,7 @@ rule on batches of the same shape, as ``loop.run_replay`` makes them) to explain
 
 Two settings, each for 2 and 6 tasks: this process as it is started (on this machine it may use
 both CPUs, as a single ``otshare train`` does, so the ``ot`` round computes the rule on the host
-while XLA runs the self update: ``otshare.train.round.overlap_rule``), and a child process pinned
+while XLA runs the self update: ``otshare.train.steps.overlap_rule``), and a child process pinned
 to one CPU before JAX starts, as every worker of ``otshare reproduce`` is, where the round makes
 one fused call instead. Each case records its CPUs and ``rule_overlapped``.
 
@@ -83,7 +83,7 @@ def _config(n_tasks: int, arm: str, agent_steps: int):
     from otshare.config import TrainConfig
     from otshare.experiments.presets import multicolor_task_labels
 
-    from otshare.sharing.rules import AlignConfig, OTConfig
+    from otshare.sharing import AlignConfig, OTConfig
 
     rule, _, label = arm.partition("+")
     rule, _, option = rule.partition("@")
@@ -97,8 +97,7 @@ def _config(n_tasks: int, arm: str, agent_steps: int):
 
 def rule_host_time(n_tasks: int, repeats: int) -> dict:
     """Seconds of one round's rule call: all ``n`` pairs of (256, 147) float32 batches at once."""
-    from otshare.sharing import OTConfig, make_rule
-    from otshare.sharing.rules import rule_inputs
+    from otshare.sharing import OTConfig, decide, make_rule, rule_inputs
 
     rng = np.random.default_rng(0)
     b = 256
@@ -108,20 +107,20 @@ def rule_host_time(n_tasks: int, repeats: int) -> dict:
     inputs = rule_inputs(fa, fp, fn)
     out = {}
     for name in ("full", "ot"):
-        rule = make_rule(name, OTConfig())
-        rule(inputs, rng)
+        rule = make_rule(name, OTConfig() if name == "ot" else None)
+        decide(rule, inputs, rng)
         ts = []
         for _ in range(repeats):
             t = time.perf_counter()
             for _ in range(20):
-                rule(inputs, rng)
+                decide(rule, inputs, rng)
             ts.append((time.perf_counter() - t) / 20)
         out[name] = float(np.median(ts))
     return out
 
 
 def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int = 0) -> dict:
-    from otshare.train import loop, round as rnd, state as run_state
+    from otshare.train import loop, state as run_state, steps
 
     states = {}
     tmp = tempfile.TemporaryDirectory()
@@ -161,7 +160,7 @@ def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int
     return {
         "n_tasks": n_tasks,
         "cpus": sorted(os.sched_getaffinity(0)),
-        "rule_overlapped": rnd.overlap_rule(),
+        "rule_overlapped": steps.overlap_rule(),
         "rounds_per_segment": rounds,
         "repeats": repeats,
         "warm_rounds_after_learning_starts": warm_rounds,
@@ -287,18 +286,16 @@ def exp_batched_sliced_weights(fa, fp, fn, rng, n_projections=50, max_weight=1.0
 
 def exp_compare_rule(n_tasks: int, repeats: int = 7) -> dict:
     """EXPERIMENT: ms per round of the rule loop as ``loop.run_replay`` calls it vs the batched prototype."""
-    from otshare.sharing import OTConfig, make_rule
+    from otshare.sharing import OTConfig, decide, make_rule, rule_inputs
 
     rng = np.random.default_rng(0)
     b = 256
     fa, fp, fn = (rng.integers(0, 6, (n_tasks, b, 147)).astype(np.float32) for _ in range(3))
     rule = make_rule("ot", OTConfig())
 
-    from otshare.sharing.rules import rule_inputs
-
     def loop_rule():
         for i in range(n_tasks):
-            rule(rule_inputs(fa[i:i + 1], fp[i:i + 1], fn[i:i + 1]), rng)
+            decide(rule, rule_inputs(fa[i:i + 1], fp[i:i + 1], fn[i:i + 1]), rng)
 
     def batched():
         exp_batched_sliced_weights(fa, fp, fn, rng)

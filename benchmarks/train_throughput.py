@@ -35,7 +35,7 @@ n - 1 <= 0.2); peak memory of the 6-task run under 1.5 GiB.
 ``--profile N ...`` runs an instrumented copy of the run (in the same process, one run per N): the
 trainer's own ``state.init_state`` and ``loop.run_replay``, with timing wrappers around the functions it calls
 (the round's ``act_all`` and jitted steps with ``block_until_ready``; ``env.step`` / ``env.reset``;
-``add``; ``sample``; ``round.features``; the sharing rule; ``evaluate``; ``save_state``) so that a
+``add``; ``sample``; ``needs.features``; the sharing rule; ``evaluate``; ``save_state``) so that a
 round's time is split into sections, plus a cProfile of a second run. This is measurement only:
 nothing of ``src/`` is changed (the wrappers are set on the module objects of this process).
 """
@@ -211,14 +211,14 @@ class Sections:
 
 def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: bool) -> dict:
     """One instrumented run (see the module docstring); returns the section split."""
-    from otshare.train import loop, round as rnd, run_dir, state as run_state
+    from otshare.train import acting, loop, needs, round as rnd, run_dir, state as run_state
 
     config = make_config(n, eval_every, learning_starts)
     sec = Sections()
     saved = {(mod, name): getattr(mod, name) for mod, name in
-             ((loop, "replay_steps"), (rnd, "add"), (rnd, "sample"), (rnd, "features"),
+             ((loop, "replay_steps"), (acting, "add"), (rnd, "sample"), (needs, "features"),
               (loop, "evaluate"), (loop, "save_state"), (run_dir, "write_rows"),
-              (loop, "make_rule"))}
+              (loop, "rule_of"))}
     try:
         def replay_steps(module):  # the round's jitted calls, blocked and timed (not evaluation's)
             steps = saved[(loop, "replay_steps")](module)
@@ -230,16 +230,23 @@ def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: boo
                                     block=True))
 
         loop.replay_steps = replay_steps
-        rnd.add = sec.wrap("buffer add", saved[(rnd, "add")])
+        acting.add = sec.wrap("buffer add", saved[(acting, "add")])
         rnd.sample = sec.wrap("buffer sample", saved[(rnd, "sample")])
-        rnd.features = sec.wrap("features (uint8 -> float32)", saved[(rnd, "features")])
+        needs.features = sec.wrap("features (uint8 -> float32)", saved[(needs, "features")])
         loop.save_state = sec.wrap("checkpoint", saved[(loop, "save_state")])
         run_dir.write_rows = sec.wrap("csv", saved[(run_dir, "write_rows")])
 
-        def make_rule(name, *options):
-            return sec.wrap(f"sharing rule ({name})", saved[(loop, "make_rule")](name, *options))
+        class TimedRule:  # the run's rule, its calls timed
+            def __init__(self, rule, name):
+                self.rule, self.needs = rule, rule.needs
+                self.features = getattr(rule, "features", "obs")
+                self.init_state, self.needs_now = rule.init_state, rule.needs_now
+                self.call = sec.wrap(f"sharing rule ({name})", rule.__call__)
 
-        loop.make_rule = make_rule
+            def __call__(self, inputs, state, rng):
+                return self.call(inputs, state, rng)
+
+        loop.rule_of = lambda config: TimedRule(saved[(loop, "rule_of")](config), config.sharing)
         loop.evaluate = sec.wrap("evaluation", saved[(loop, "evaluate")])
         with tempfile.TemporaryDirectory() as tmp:
             paths = loop.RunPaths(Path(tmp) / "run")

@@ -5,7 +5,7 @@ Run from the repository root, on the run folders of one `otshare compare` arm::
     .venv/bin/python scripts/ot_screen.py runs/protect-families-cds/runs/cds-s* \
         --out docs/results/protect-2026-12-21/ot_screen.json
 
-For every run it loads the final replay buffers (``checkpoint.pkl``), draws batches from them as
+For every run it loads the final replay buffers (``checkpoint.msgpack``), draws batches from them as
 the trainer does (uniform with replacement: the receiver's own batch, a second own batch and the
 partner's batch, for every ordered pair of tasks), and computes each candidate's weight per draw;
 a pair's weight is its mean over draws. Each candidate's matrix of mean weights is scored by the
@@ -29,8 +29,8 @@ from typing import Callable
 import numpy as np
 
 from otshare.experiments.report.weights import group_matrix, rank_correlation
-from otshare.sharing.rules import DISTANCES, OTConfig, ot_weight
-from otshare.train import run_dir
+from otshare.sharing.ot import DISTANCES, OTConfig, ot_weight
+from otshare.train import checkpoint, run_dir
 
 BATCH = 256
 REWARDED_BATCH = 64
@@ -87,8 +87,7 @@ def draw_rows(size: int, n: int, rng: np.random.Generator, among: np.ndarray | N
 def screen_run(root: Path, groups: np.ndarray, draws: int, slow_draws: int,
                seed: int) -> dict:
     """Every candidate's mean weight matrix and rank correlation on one run's buffers."""
-    payload = run_dir.load_checkpoint(run_dir.RunPaths(root))
-    buffers = payload["buffers"]
+    buffers = checkpoint.read_buffers(run_dir.RunPaths(root).checkpoint)
     data, size = buffers.data, buffers.size
     n = data.obs.shape[0]
     rng = np.random.default_rng(seed)
@@ -231,8 +230,8 @@ def main(argv=None) -> int:
         if args.combine:
             results += json.loads(run.read_text())["runs"]
             continue
-        if not (run / "checkpoint.pkl").exists():
-            print(f"ot_screen: {run} has no checkpoint.pkl; give finished run folders",
+        if not run_dir.RunPaths(run).checkpoint.exists():
+            print(f"ot_screen: {run} has no checkpoint.msgpack; give finished run folders",
                   file=sys.stderr)
             return 2
         ids = parse_groups(args.groups) if args.groups else group_ids(run)

@@ -16,9 +16,8 @@ from otshare import checks
 from otshare.agents.config import DQNConfig, PPOConfig, SACConfig, updates_due
 from otshare.agents.registry import LEARNERS
 from otshare.errors import UserError
-from otshare.sharing import RULES, OTConfig
+from otshare.sharing import RULES, AlignConfig, CDSConfig, OTConfig, check_rule
 from otshare.sharing.labels import REWARD_LABELS
-from otshare.sharing.rules import RULES, AlignConfig, CDSConfig
 
 __all__ = ["TaskSpec", "TrainConfig", "parse_groups", "parse_task", "config_json", "config_to_dict",
            "config_from_dict",
@@ -227,10 +226,7 @@ class TrainConfig:
                 f"share_update=mixed splits each batch between the receiver and its "
                 f"{self.partners} partner(s): {self.algo}'s batch_size ({hp.batch_size}) must be "
                 f"at least {1 + self.partners}; raise --{self.algo}.batch-size")
-        if self.sharing == "oracle" and not self.groups:
-            raise UserError(
-                "the oracle rule needs declared groups: give --groups (e.g. --groups 0+1 2+3) "
-                "or a --suite that declares them")
+        check_rule(self)  # what the rule itself requires (e.g. oracle: declared groups)
 
     def warnings(self) -> list[str]:
         """Settings that can train but are probably not what was meant (the CLI prints them)."""

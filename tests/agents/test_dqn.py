@@ -122,7 +122,7 @@ def test_restore_ravels_a_checkpoint_written_with_trees():
     # the layout before 2026-12-21: stacked states whose parameters, target and Adam moments
     # are flax trees; restore gives the raveled states exactly, and leaves raveled ones as
     # they are
-    from otshare.train.round import stack
+    from otshare.train.steps import stack
 
     states = [_warm() for _ in range(2)]
     new = stack(states)
@@ -188,28 +188,34 @@ def test_the_trainer_runs_dqn_through_the_registry_and_it_shares(tmp_path):
 
 
 def test_a_checkpoint_with_tree_parameters_is_resumed_and_played_raveled(tmp_path):
-    # a run's checkpoint rewritten in the layout before 2026-12-21 (trees per task, stacked):
-    # the trainer's load_state and the policy loader both hand on the raveled states
+    # a run's checkpoint rewritten as an earlier otshare pickled it (checkpoint.pkl), in the
+    # layout before 2026-12-21 (trees per task, stacked): read with allow_pickle, the trainer's
+    # load_state and the policy loader both hand on the raveled states
+    import pickle
+
     from otshare.train import train
     from otshare.train.policy import load_learner_state
-    from otshare.train.run_dir import RunPaths, load_checkpoint, save_checkpoint
+    from otshare.train.run_dir import PICKLED_VERSION, RunPaths
     from otshare.train.state import load_state
 
     config = _two_room_run(200)
     train(config, tmp_path / "run", progress=False)
     paths = RunPaths(tmp_path / "run")
-    payload = load_checkpoint(paths)
-    new = jax.tree.map(jnp.asarray, payload["learners"])
+    state = load_state(paths, config, None)
+    new = state.learners
     unravel = dqn._unravel(new.spec, new.config)
     size = new.q_params.shape[-1]
     trees = jax.tree.map(lambda x: jax.vmap(unravel)(x) if x.shape[-1:] == (size,) else x,
                          new, is_leaf=lambda x: isinstance(x, jax.Array))
     assert isinstance(trees.q_params, dict) and isinstance(trees.opt_state[1][0].mu, dict)
-    save_checkpoint(paths, dict(payload, learners=jax.device_get(trees)))
-    resumed = load_state(paths, config).learners
+    payload = dict(vars(state), learners=jax.device_get(trees), key=np.asarray(state.key),
+                   envs=None, version=PICKLED_VERSION)
+    paths.pickled_checkpoint.write_bytes(pickle.dumps(payload))
+    paths.checkpoint.unlink()
+    resumed = load_state(paths, config, None, allow_pickle=True).learners
     for a, b in zip(jax.tree.leaves(resumed), jax.tree.leaves(new), strict=True):
         np.testing.assert_array_equal(a, b)
-    _, one = load_learner_state(tmp_path / "run", 1)
+    _, one = load_learner_state(tmp_path / "run", 1, allow_pickle=True)
     np.testing.assert_array_equal(one.q_params, new.q_params[1])
 
 

@@ -10,8 +10,8 @@ import pytest
 
 from otshare.agents import dqn
 from otshare.agents.networks import EnvSpec
-from otshare.sharing.rules import make_rule, rule_inputs
-from otshare.train.round import replay_steps
+from otshare.sharing import decide, make_rule, rule_inputs
+from otshare.train.steps import replay_steps
 
 N_TASKS, B, OBS = 2, 16, 6
 
@@ -64,9 +64,10 @@ def test_own_batch_aligns_fully_and_the_mirrored_batch_pulls_against_it():
     assert rule.needs == {"alignment"}
     empty = np.zeros((4, 0, 0), np.float32)
     k = 2 * N_TASKS  # pairs p = s * n + i: the same batch for s = 0, the mirrored for s = 1
-    dec = rule(rule_inputs(empty, empty, empty, receiver=np.tile(np.arange(N_TASKS), 2),
-                           other=np.tile(np.arange(N_TASKS), 2), align_self=np.tile(cos_self, 2),
-                           align_share=cos_share.T.reshape(k)), np.random.default_rng(0))
+    inputs = rule_inputs(empty, empty, empty, receiver=np.tile(np.arange(N_TASKS), 2),
+                         other=np.tile(np.arange(N_TASKS), 2), align_self=np.tile(cos_self, 2),
+                         align_share=cos_share.T.reshape(k))
+    dec = decide(rule, inputs, np.random.default_rng(0))
     np.testing.assert_allclose(dec.weight, [1, 1, 0, 0], atol=1e-5)
     np.testing.assert_allclose(dec.d_share, 1 - cos_share.T.reshape(k))
 
@@ -74,7 +75,7 @@ def test_own_batch_aligns_fully_and_the_mirrored_batch_pulls_against_it():
 @pytest.mark.parametrize("cos_self, cos_share, want", [
     (0.5, 0.5, 1.0), (0.5, 0.25, 0.5), (0.5, -0.3, 0.0), (0.01, 0.05, 0.5), (0.2, 0.9, 1.0)])
 def test_align_weight_divides_by_the_own_alignment_floored_and_clips(cos_self, cos_share, want):
-    from otshare.sharing.rules import align_weight
+    from otshare.sharing.align import align_weight
 
     assert align_weight(np.array([cos_self]), np.array([cos_share]), 0.1, 1.0)[0] == \
         pytest.approx(want)

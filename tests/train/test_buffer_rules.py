@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import otshare.envs  # noqa: F401
-from otshare.sharing import RULES, OTConfig, make_rule
-from otshare.sharing.rules import ot_weight, rule_inputs
+from otshare.sharing import RULES, OTConfig, decide, make_rule, rule_inputs
+from otshare.sharing.ot import ot_weight
 from otshare.train.buffer import Transitions, add, init_buffers, sample, sample_field
 
 
@@ -63,8 +63,8 @@ def test_batched_sliced_rule_equals_the_per_pair_kernel():
 
     data = np.random.default_rng(3).normal(size=(3, 4, 64, 10)).astype(np.float32)
     own, own_second, shared = data[0], data[1], data[2] + 1.0
-    dec = make_rule("ot", OTConfig(n_projections=20))(
-        rule_inputs(own, own_second, shared), np.random.default_rng(7))
+    dec = decide(make_rule("ot", OTConfig(n_projections=20)),
+                 rule_inputs(own, own_second, shared), np.random.default_rng(7))
     theta = random_directions(20, 10, np.random.default_rng(7), dtype=np.float32)
     for i in range(4):
         assert dec.d_self[i] == pytest.approx(
@@ -98,8 +98,8 @@ def test_ot_rule_near_one_for_identical_tasks_and_lower_for_different(distance):
     for _ in range(5):
         a, p, s = (pool[rng.integers(len(pool), size=(1, 256))] for _ in range(3))
         o = other_pool[rng.integers(len(other_pool), size=(1, 256))]
-        same.append(rule(rule_inputs(a, p, s), rng).weight[0])
-        diff.append(rule(rule_inputs(a, p, o), rng).weight[0])
+        same.append(decide(rule, rule_inputs(a, p, s), rng).weight[0])
+        diff.append(decide(rule, rule_inputs(a, p, o), rng).weight[0])
     assert np.mean(same) > 0.85
     assert np.mean(diff) < 0.75 * np.mean(same)
 
@@ -107,18 +107,20 @@ def test_ot_rule_near_one_for_identical_tasks_and_lower_for_different(distance):
 def test_none_and_full_rules():
     x = np.zeros((2, 4, 3), np.float32)
     rng = np.random.default_rng(0)
-    np.testing.assert_array_equal(make_rule("none")(rule_inputs(x, x, x), rng).weight, [0.0, 0.0])
-    np.testing.assert_array_equal(make_rule("full")(rule_inputs(x, x, x), rng).weight, [1.0, 1.0])
+    np.testing.assert_array_equal(decide(make_rule("none"), rule_inputs(x, x, x), rng).weight,
+                                  [0.0, 0.0])
+    np.testing.assert_array_equal(decide(make_rule("full"), rule_inputs(x, x, x), rng).weight,
+                                  [1.0, 1.0])
     assert set(RULES) == {"none", "full", "ot", "cds", "oracle", "align"}
     with pytest.raises(ValueError, match="sharing rule must be one of"):
         make_rule("half")
 
 
 def test_direction_pool_option_gives_unit_directions_and_a_close_estimate():
-    from otshare.sharing.rules import _direction_source
+    from otshare.sharing.ot import direction_source
 
     rng = np.random.default_rng(0)
-    draw = _direction_source(OTConfig(n_projections=50, direction_pool=4096))
+    draw = direction_source(OTConfig(n_projections=50, direction_pool=4096))
     theta, norms = draw(10, rng)
     assert theta.shape == (10, 50)
     np.testing.assert_allclose(np.linalg.norm(theta, axis=0), 1.0, rtol=1e-5)
@@ -129,8 +131,8 @@ def test_direction_pool_option_gives_unit_directions_and_a_close_estimate():
     data[2] += 0.5
     fresh = make_rule("ot", OTConfig())
     pooled = make_rule("ot", OTConfig(direction_pool=4096))
-    f = np.mean([fresh(rule_inputs(*data), rng).d_share[0] for _ in range(200)])
-    p = np.mean([pooled(rule_inputs(*data), rng).d_share[0] for _ in range(200)])
+    f = np.mean([decide(fresh, rule_inputs(*data), rng).d_share[0] for _ in range(200)])
+    p = np.mean([decide(pooled, rule_inputs(*data), rng).d_share[0] for _ in range(200)])
     assert p == pytest.approx(f, rel=0.03)
 
 
@@ -164,8 +166,8 @@ def _translated(k=2, b=64, f=5, seed=11):
 def test_ot_weight_is_clipped_at_the_configured_max_weight(max_weight, want):
     # D_self = D(X, X + 2t) is twice D_share = D(X, X + t): the weight is 2, up to max_weight
     own, near, far, _ = _translated()
-    dec = make_rule("ot", OTConfig(max_weight=max_weight))(
-        rule_inputs(own, far, near), np.random.default_rng(0))
+    dec = decide(make_rule("ot", OTConfig(max_weight=max_weight)),
+                 rule_inputs(own, far, near), np.random.default_rng(0))
     np.testing.assert_allclose(dec.d_self / dec.d_share, 2.0, rtol=1e-4)
     np.testing.assert_allclose(dec.weight, want, rtol=1e-4)
 
@@ -177,7 +179,7 @@ def test_max_sliced_rule_measures_d_share_on_the_other_tasks_batch():
 
     own, near, far, norm = _translated()
     config = OTConfig(distance="max_sliced", n_projections=8)
-    dec = make_rule("ot", config)(rule_inputs(own, near, far), np.random.default_rng(5))
+    dec = decide(make_rule("ot", config), rule_inputs(own, near, far), np.random.default_rng(5))
     rng = np.random.default_rng(5)
     for i in range(len(own)):
         kw = dict(n_candidates=8, n_iter=20, seed=int(rng.integers(2**31)))

@@ -20,7 +20,7 @@ def _config(greedy: bool) -> TrainConfig:
 def test_the_trainers_evaluation_acts_as_eval_greedy_says(greedy, monkeypatch):
     from otshare.agents import sac
     from otshare.train import evaluation
-    from otshare.train import round as round_
+    from otshare.train import steps as round_
     from otshare.train.state import init_state
 
     config = _config(greedy)

@@ -18,8 +18,9 @@ from otshare.agents import sac
 from otshare.agents.networks import spec_from_spaces
 from otshare import checks
 from otshare.config import TrainConfig
-from otshare.sharing import rules as sharing_rules
-from otshare.sharing.rules import ShareDecision
+from otshare import sharing as sharing_rules
+from otshare.sharing import RULES, RuleEntry, ShareDecision, decide
+from otshare.sharing.align import AlignRule
 from otshare.train import loop, train
 from otshare.train.tasks import make_task_env
 from otshare.config import parse_task
@@ -47,6 +48,8 @@ def _run(config: TrainConfig, out) -> list:
 class StubRule:
     """A rule of known weights (per pair, or per sample if 2-D) that records what it was given."""
 
+    features = "obs"
+
     def __init__(self, weights, measures=True, needs=None, d_self=None, d_share=None):
         self.weights = np.asarray(weights, np.float64)
         self.needs = frozenset({"features"} if measures else ()) if needs is None else needs
@@ -54,7 +57,13 @@ class StubRule:
         self.calls = []
         self.inputs = []
 
-    def __call__(self, inputs, rng):
+    def init_state(self, n_tasks):
+        return None
+
+    def needs_now(self, state, receivers, others):
+        return self.needs
+
+    def __call__(self, inputs, state, rng):
         self.calls.append((np.array(inputs.own), np.array(inputs.own_second),
                            np.array(inputs.shared)))
         self.inputs.append(inputs)
@@ -62,7 +71,12 @@ class StubRule:
         w = self.weights if self.weights.ndim == 2 else np.resize(self.weights, k)
         d = [np.full(k, np.nan) if x is None else np.resize(np.asarray(x, np.float64), k)
              for x in self.d]
-        return ShareDecision(w, *d)
+        return ShareDecision(w, *d), state
+
+
+def register(monkeypatch, rule, name="stub"):
+    """``rule`` in the registry under ``name``, as a rule module's one registry line does."""
+    monkeypatch.setitem(RULES, name, RuleEntry(name, "a test's rule", make=lambda options: rule))
 
 
 @pytest.fixture
@@ -71,7 +85,7 @@ def stub(monkeypatch):
 
     def install(weights, measures=True, needs=None, d_self=None, d_share=None):
         rule = StubRule(weights, measures, needs, d_self, d_share)
-        monkeypatch.setitem(sharing_rules.RULES, "stub", lambda config: rule)
+        register(monkeypatch, rule)
         holder["rule"] = rule
         return rule
 
@@ -455,32 +469,70 @@ def _spy_alignment(monkeypatch, rule) -> list:
     return measured
 
 
+class SpyRule:
+    """A registered rule's behaviour, with every call's inputs and decision recorded."""
+
+    def __init__(self, rule):
+        self.rule, self.needs = rule, rule.needs
+        self.inputs, self.decisions = [], []
+
+    def init_state(self, n_tasks):
+        return self.rule.init_state(n_tasks)
+
+    def needs_now(self, state, receivers, others):
+        return self.rule.needs_now(state, receivers, others)
+
+    def __call__(self, inputs, state, rng):
+        decision, state = self.rule(inputs, state, rng)
+        self.inputs.append(inputs)
+        self.decisions.append(decision)
+        return decision, state
+
+
+class _LastSpy:
+    """The inputs of the last rule made of ``spies`` (for :func:`_spy_alignment`)."""
+
+    def __init__(self, spies):
+        self.spies = spies
+
+    @property
+    def inputs(self):
+        return self.spies[-1].inputs
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("share_with", ["random", "all"])
 def test_align_every_m_rounds_measures_then_keeps_each_pairs_last_cosines(
-        share_with, stub, tmp_path, monkeypatch):
+        share_with, tmp_path, monkeypatch):
     # --align.every 3 over 10 update rounds: a round measures iff it is the 0th, 3rd, 6th, 9th
-    # or one of its drawn pairs was never measured; every round hands the rule each drawn
-    # pair's cosines from the last round that measured that pair
+    # or one of its drawn pairs was never measured; every round weighs each drawn pair by its
+    # cosines from the last round that measured that pair (logged as 1 - cos)
     n, every, rounds = 3, 3, 10
-    rule = stub([1.0] * n, needs=frozenset({"alignment"}))
-    measured = _spy_alignment(monkeypatch, rule)
-    config = _config(n, share_with=share_with)
-    config = dataclasses.replace(config, total_steps=n * (L + rounds - 1),
+    spies = []  # the align rule made from the config's options, as the registry makes it
+    monkeypatch.setitem(RULES, "stub", RuleEntry(
+        "stub", "align, watched", make=lambda options: spies.append(SpyRule(AlignRule(options)))
+        or spies[-1], options_field="align"))
+    config = dataclasses.replace(_config(n, share_with=share_with),
+                                 total_steps=n * (L + rounds - 1),
                                  align=sharing_rules.AlignConfig(every=every))
+    rule = _LastSpy(spies)
+    measured = _spy_alignment(monkeypatch, rule)
     _run(config, tmp_path / "run")
+    rule = spies[-1]  # the trainer's
     assert len(rule.inputs) == rounds
     calls = {r: (cs, csh) for r, cs, csh in measured}
     last = {}  # (receiver, other) -> (cos_self, cos_share) when last measured
-    for r, inputs in enumerate(rule.inputs):
+    for r, (inputs, decision) in enumerate(zip(rule.inputs, rule.decisions)):
         pairs = list(zip(inputs.receiver.tolist(), inputs.other.tolist()))
         assert (r in calls) == (r % every == 0 or any(p not in last for p in pairs)), r
+        assert (inputs.align_self is not None) == (r in calls), r  # measured only when due
         if r in calls:
             cos_self, cos_share = calls[r]
             for p, (i, j) in enumerate(pairs):  # pair p = s * n + i
                 last[(i, j)] = (cos_self[i], cos_share[i, p // n])
         for p, pair in enumerate(pairs):
-            assert (inputs.align_self[p], inputs.align_share[p]) == last[pair], (r, pair)
+            used = (1 - decision.d_self[p], 1 - decision.d_share[p])
+            assert used == pytest.approx(last[pair], abs=1e-12), (r, pair)
     assert len(calls) < rounds  # some rounds kept the cosines: the check above can fail
     assert len(calls) >= -(-rounds // every)
     if share_with == "all":  # every pair drawn each round: exactly every 3rd round measures
@@ -596,8 +648,8 @@ def test_the_trainer_builds_its_rule_with_the_run_s_ot_options(tmp_path, monkeyp
     # --ot.max-weight must reach the rule the trainer uses: on batches X, X + 2t (own_second) and
     # X + t (shared) the ot weight is D_self / D_share = 2 when max_weight allows it
     built = []
-    make = loop.make_rule
-    monkeypatch.setattr(loop, "make_rule",
+    make = loop.rule_of
+    monkeypatch.setattr(loop, "rule_of",
                         lambda *a, **kw: built.append(make(*a, **kw)) or built[-1])
     config = dataclasses.replace(_config(2, sharing="ot"),
                                  ot=sharing_rules.OTConfig(max_weight=3.0))
@@ -605,50 +657,48 @@ def test_the_trainer_builds_its_rule_with_the_run_s_ot_options(tmp_path, monkeyp
     (rule,) = built
     x = np.random.default_rng(0).normal(size=(2, 32, 4)).astype(np.float32)
     t = np.array([0.0, 0.3, 0.0, 0.0], np.float32)
-    dec = rule(sharing_rules.rule_inputs(x, x + 2 * t, x + t), np.random.default_rng(1))
+    dec = decide(rule, sharing_rules.rule_inputs(x, x + 2 * t, x + t), np.random.default_rng(1))
     np.testing.assert_allclose(dec.weight, 2.0, rtol=1e-4)
 
 
-class _HistoryRule:
-    """A rule that needs ``history``: weight 1, and it measures the round's index for every
-    pair, so the mean it should be handed for a pair is the mean of the earlier rounds that
-    drew that pair."""
+class _CountingRule:
+    """A rule with a state: weight 1, and a count, per (receiver, other) pair, of the rounds
+    that drew it; it records the state it was handed each round."""
 
-    needs = frozenset({"history"})
+    needs = frozenset()
 
     def __init__(self):
-        self.inputs = []
+        self.handed = []
 
-    def __call__(self, inputs, rng):
-        self.inputs.append(inputs)
+    def init_state(self, n_tasks):
+        return (np.zeros((n_tasks, n_tasks), np.int64),)
+
+    def needs_now(self, state, receivers, others):
+        return self.needs
+
+    def __call__(self, inputs, state, rng):
+        self.handed.append((state[0].copy(), inputs.receiver.copy(), inputs.other.copy()))
+        counts = state[0].copy()
+        np.add.at(counts, (inputs.receiver, inputs.other), 1)
         k = len(inputs.receiver)
-        r = float(len(self.inputs) - 1)
-        return ShareDecision(np.ones(k), np.full(k, np.nan), np.full(k, np.nan), np.full(k, r))
+        return ShareDecision(np.ones(k), np.full(k, np.nan), np.full(k, np.nan)), (counts,)
 
 
 @pytest.mark.parametrize("share_with", ["random", "all"])
-def test_a_rule_that_needs_history_is_handed_the_means_of_earlier_rounds(
+def test_a_rule_is_handed_its_initial_state_then_the_state_it_returned(
         share_with, tmp_path, monkeypatch):
     n, rounds = 3, 8
-    rule = _HistoryRule()
-    monkeypatch.setitem(sharing_rules.RULES, "stub", lambda config: rule)
+    rule = _CountingRule()
+    register(monkeypatch, rule)
     config = dataclasses.replace(_config(n, share_with=share_with),
                                  total_steps=n * (L + rounds - 1))
     _run(config, tmp_path / "run")
-    assert len(rule.inputs) == rounds
-    drawn = {}  # (receiver, other) -> the rounds that drew it, before the current one
-    for r, inputs in enumerate(rule.inputs):
-        assert inputs.own.shape[1] == 0 and inputs.q_own is None  # only what it needs
-        history = inputs.history
-        for i in range(n):
-            for j in range(n):
-                if (i, j) in drawn:
-                    assert history[i, j] == pytest.approx(np.mean(drawn[(i, j)])), (r, i, j)
-                else:  # never drawn before this round (the diagonal never)
-                    assert np.isnan(history[i, j]), (r, i, j)
-        for i, j in zip(inputs.receiver.tolist(), inputs.other.tolist()):
-            drawn.setdefault((i, j), []).append(r)
-    assert any(len(v) > 1 for v in drawn.values())  # some mean is over several rounds
+    assert len(rule.handed) == rounds
+    want = np.zeros((n, n), np.int64)  # the initial state, for the run's n tasks
+    for counts, receivers, others in rule.handed:
+        np.testing.assert_array_equal(counts, want)
+        np.add.at(want, (receivers, others), 1)
+    assert want.max() > 1  # some pair counted over several rounds: the check can fail
 
 
 @pytest.mark.slow

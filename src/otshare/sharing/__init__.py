@@ -1,57 +1,51 @@
 """Sharing rules: how much an agent learns from a batch of another task's transitions.
 
-A rule is a function ``rule(inputs, rng) -> ShareDecision`` on the :class:`RuleInputs` of the
-``k`` (receiver, other task) pairs of a round (thesis Algorithm 6): the pairs themselves, the state
-features of ``own`` and ``own_second`` (two batches of the receiver's own buffer) and
-``shared`` (the other task's batch, the one shared), the receiver's Q-values on its own and on
-the shared batch, and the run's declared task groups. A rule declares in ``needs`` what the
-trainer must compute for it (:data:`~otshare.sharing.rules.NEEDS`); the rest is left empty. It
-returns, per pair, the weight of every sample of the shared batch (shape (k,)) or of each sample
-(shape (k, B)), and the distances it used (for logging; NaN where a rule uses none). The trainer
-calls it once per round with all pairs, so a distance can share work across them.
+A rule decides, once per update round for the ``k`` (receiver, other task) pairs of that round
+(thesis Algorithm 6), the weight of every sample of the other task's batch (the *shared* batch)
+in the receiver's share update, from the :class:`RuleInputs` it declares it needs: the state
+features of two batches of the receiver's own buffer and of the shared batch, the receiver's
+Q-values on its own and on the shared batch, the alignment of its critic gradients, the run's
+declared task groups. The protocol (:mod:`otshare.sharing.protocol`): a rule has ``needs``,
+``init_state(n_tasks)``, ``needs_now(state, receivers, others)`` and is called as
+``rule(inputs, state, rng) -> (ShareDecision, state)``.
 
-* ``none``: weight 0, the agents train alone (the share update is skipped: a zero-weight update
-  would change nothing, see ``otshare.agents.sac``).
-* ``full``: weight 1, shared samples count as the agent's own.
-* ``ot``: ``w = clip(D_self / D_share, 0, max_weight)`` with ``D_self = D(own, own_second)`` and
-  ``D_share = D(own, shared)`` (Algorithm 6). ``D`` is selectable (``DISTANCES``). The clip at
-  ``max_weight = 1`` by default keeps a shared batch from counting more than an own batch when,
-  by sampling noise, the other task's batch is closer than the agent's second own batch;
-  ``D_share = 0`` gives ``max_weight``.
-* ``cds``: Conservative Data Sharing (Yu et al. 2021) in its online form: a shared ``(s, a)``
-  counts (weight 1) iff the receiver's ``Q_1(s, a)`` is at least the ``q``-quantile of its
-  ``Q_1`` on its own batch, else 0; per sample.
-* ``oracle``: weight 1 between tasks of the same declared group, 0 across (needs groups).
-* ``align``: gradient alignment (after PCGrad's conflict test, Yu et al. 2020):
-  ``w = clip(cos(g_own, g_shared) / max(cos(g_own, g_second), floor), 0, max_weight)`` with
-  ``g_x`` the receiver's critic-loss gradient on batch ``x`` (its own batch, a second own batch,
-  the shared batch with the run's reward label): the analogue of Algorithm 6's
-  ``D_self / D_share`` in the receiver's gradient space, 0 for a batch that would pull its
-  critic at right angles to or against its own data. Per batch.
+One module per rule, each holding its options and its state:
 
-What reward the receiver learns from on a shared transition (the other task's, zero, or its own
-reward function's) is a separate stage, :mod:`otshare.sharing.labels`, composable with every rule.
+* ``none``, ``full`` (:mod:`~otshare.sharing.constant`): weight 0 (the agents train alone) or 1;
+* ``ot`` (:mod:`~otshare.sharing.ot`): ``w = clip(D_self / D_share, 0, max_weight)``, thesis
+  Algorithm 6, with an optional normalisation by the receiver's best partner;
+* ``cds`` (:mod:`~otshare.sharing.cds`): Conservative Data Sharing, per sample;
+* ``oracle`` (:mod:`~otshare.sharing.oracle`): 1 within a declared task group, 0 across;
+* ``align`` (:mod:`~otshare.sharing.align`): critic-gradient alignment.
 
-A new rule is a new function added to ``RULES``; the training loop calls whatever ``make_rule``
-returns and never branches on the rule's name.
+:mod:`otshare.sharing.registry` lists them (:data:`RULES`); the trainer, the config checks, the
+command line's help and the reports read it and never name a rule. What reward the receiver
+learns from on a shared transition (the other task's, zero, or its own reward function's) is a
+separate stage, :mod:`otshare.sharing.labels`, composable with every rule.
 """
 
-from otshare.sharing.rules import (
-    DISTANCES,
+from otshare.sharing.align import AlignConfig
+from otshare.sharing.cds import CDSConfig
+from otshare.sharing.ot import DISTANCES, OTConfig
+from otshare.sharing.protocol import (
     NEEDS,
-    RECOMMENDED,
-    RULES,
-    AlignConfig,
-    CDSConfig,
-    OTConfig,
+    Rule,
+    RuleEntry,
     RuleInputs,
     ShareDecision,
-    SharingConfig,
-    SharingRule,
-    make_rule,
+    Stateless,
+    decide,
     rule_inputs,
 )
+from otshare.sharing.registry import (
+    CONSTANT_WEIGHT_RULES,
+    RECOMMENDED,
+    RULES,
+    check_rule,
+    make_rule,
+    rule_of,
+)
 
-__all__ = ["DISTANCES", "NEEDS", "RECOMMENDED", "RULES", "AlignConfig", "CDSConfig", "RuleInputs",
-           "ShareDecision",
-           "OTConfig", "SharingConfig", "SharingRule", "make_rule", "rule_inputs"]
+__all__ = ["CONSTANT_WEIGHT_RULES", "DISTANCES", "NEEDS", "RECOMMENDED", "RULES", "AlignConfig",
+           "CDSConfig", "OTConfig", "Rule", "RuleEntry", "RuleInputs", "ShareDecision",
+           "Stateless", "check_rule", "decide", "make_rule", "rule_inputs", "rule_of"]

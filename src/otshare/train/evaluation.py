@@ -27,7 +27,7 @@ def evaluate(learners, config, episodes: int | None = None, key: jax.Array | Non
     axis), all tasks stepped together, over ``episodes`` episodes (default
     ``config.eval_episodes``)."""
     from otshare.agents.registry import learner_of
-    from otshare.train.round import replay_steps
+    from otshare.train.steps import replay_steps
 
     act_all = replay_steps(learner_of(config).load()).act_all
     specs = config.task_specs

@@ -36,14 +36,15 @@ from otshare.config import TrainConfig, save_config
 from otshare.errors import UserError
 from otshare.provenance import command_line, machine_info
 from otshare.seeds import env_seed
-from otshare.sharing import make_rule
+from otshare.sharing import rule_of
 from otshare.sharing.labels import Relabel, relabel_spec
 from otshare.train import run_dir
 from otshare.train.evaluation import evaluate
 from otshare.train.onpolicy import run_rollout
 from otshare.train.platform import check_platform
-from otshare.train.round import RoundContext, overlap_rule, play_round, replay_steps
+from otshare.train.round import RoundContext, play_round
 from otshare.train.run_dir import RunPaths, RunStatus, read_run_config, run_status
+from otshare.train.steps import overlap_rule, replay_steps
 from otshare.train.state import RunState, init_state, load_state, save_state
 from otshare.train.tasks import check_spaces, make_task_env
 from otshare.train.window import Window, new_window, window_rows
@@ -108,11 +109,9 @@ def round_context(config: TrainConfig, relabel: Relabel | None, n_actions: int) 
     module = learner.load()
     return RoundContext(
         learner=module, steps=replay_steps(module), hp=learner.hyper(config),
-        rule=make_rule(config.sharing, config.ot, config.cds, config.align),
-        groups=np.asarray(config.group_ids), share_reward=config.share_reward,
-        share_with=config.share_with, features=config.ot.features, relabel=relabel,
-        overlap=overlap_rule(), n_actions=n_actions, align_every=config.align.every,
-        share_update=config.share_update)
+        rule=rule_of(config), groups=np.asarray(config.group_ids),
+        share_reward=config.share_reward, share_with=config.share_with, relabel=relabel,
+        overlap=overlap_rule(), n_actions=n_actions, share_update=config.share_update)
 
 
 def _evaluation(state: RunState, config: TrainConfig, labels: list[str],

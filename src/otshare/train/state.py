@@ -12,11 +12,12 @@ import numpy as np
 
 from otshare.agents.networks import spec_from_spaces
 from otshare.agents.registry import learner_of, restore_states
+from otshare.sharing import rule_of
 from otshare.seeds import env_seed, restart_seed
 from otshare.sharing.labels import Relabel
 from otshare.train import run_dir
 from otshare.train.buffer import ReplayBuffers, init_buffers
-from otshare.train.round import AlignMemory, PairHistory, stack
+from otshare.train.steps import stack
 from otshare.train.tasks import agent_position, check_spaces, make_task_env
 from otshare.train.window import Window, new_window
 
@@ -44,13 +45,9 @@ class RunState:
     """Training envs per task (the learner's ``num_envs``): ``envs``, ``obs``, ``pos`` and
     ``ep_return`` hold ``n_tasks * streams`` entries, those of task ``t`` at ``t * streams``
     onwards; checkpoints written before this field existed hold one env per task."""
-    align_memory: AlignMemory | None = None
-    """The align rule's last measured cosines (``AlignConfig.every``); None until the rule
-    first measures, and in checkpoints written before this field existed."""
-    pair_history: PairHistory | None = None
-    """Running means per (receiver, partner) pair of a rule that needs ``history`` (e.g. ``ot``
-    with ``normalise=partners``); None until such a rule first runs, and in checkpoints written
-    before this field existed."""
+    rule_state: Any = None
+    """The sharing rule's state (``rule.init_state(n_tasks)``: None for a rule without one,
+    else a NamedTuple of NumPy arrays, e.g. the align rule's last measured cosines)."""
     visit_counts: np.ndarray | None = None
     """Per task, the visits of each observation bucket of the count bonus
     (:mod:`otshare.train.novelty`); None without the bonus, and in checkpoints written before
@@ -115,6 +112,7 @@ def init_state(config, relabel: Relabel | None) -> tuple[RunState, list[str]]:
         share_rows=[],
         elapsed=0.0,
         streams=streams,
+        rule_state=rule_of(config).init_state(n),
     )
     return state, labels
 

@@ -1,0 +1,182 @@
+"""What a sharing rule is: its inputs, its decision, the protocol it follows, its registry entry.
+
+A rule decides, once per update round and for all ``k`` (receiver, other task) pairs of that
+round at once, how much each sample of the other task's batch (the *shared* batch) counts in
+the receiver's share update. It is an object with
+
+* ``needs``: what the trainer must compute for it, a subset of :data:`NEEDS` (the trainer
+  computes nothing a rule does not need);
+* ``init_state(n_tasks)``: its state at the start of a run (None for a rule without one; else
+  a NamedTuple of NumPy arrays, saved in the run's checkpoint);
+* ``needs_now(state, receivers, others)``: the needs of this round (a rule that measures only
+  some rounds returns fewer);
+* ``rule(inputs, state, rng) -> (decision, state)``: pure in ``inputs`` and ``state`` (it
+  returns a new state rather than changing the one given); ``rng`` is the run's NumPy
+  generator, for rules that draw (the sliced distance's directions).
+
+A rule's :class:`RuleEntry` (one line in :mod:`otshare.sharing.registry`) names it, says where
+its options live in :class:`~otshare.config.TrainConfig`, what the reports may assume (a
+constant weight), what it requires of a config (``check``), and how to make it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, NamedTuple, Protocol
+
+import numpy as np
+
+__all__ = ["NEEDS", "Rule", "RuleEntry", "RuleInputs", "ShareDecision", "Stateless", "decide",
+           "no_distances", "rule_inputs"]
+
+
+class ShareDecision(NamedTuple):
+    """A rule's output for the k (receiver, other task) pairs of a round.
+
+    ``weight`` is (k,), one weight for every sample of a pair's shared batch, or (k, B), one per
+    sample; ``d_self`` and ``d_share`` are (k,), the distances used (NaN where none), logged in
+    ``sharing.csv``. ``measured`` is (k,) or None: anything else a rule reports per pair.
+    """
+
+    weight: np.ndarray
+    d_self: np.ndarray
+    d_share: np.ndarray
+    measured: np.ndarray | None = None
+
+
+NEEDS = frozenset({"features", "q_values", "alignment"})
+"""What a rule may declare in its ``needs``: ``features``, the state features of the receiver's
+two own batches and of the shared batch; ``q_values``, the receiver's Q on its own batch and on
+the shared batch; ``alignment``, the cosine between the receiver's critic-loss gradient on its
+own batch and on a second own batch, and on the shared batch (with the rewards the share update
+will use). The trainer's providers (:mod:`otshare.train.needs`) compute each."""
+
+
+class RuleInputs(NamedTuple):
+    """What a rule is given for the k (receiver, other task) pairs of a round.
+
+    Attributes
+    ----------
+    receiver, other : int arrays, shape (k,)
+        The receiving task and the task whose batch is shared, per pair.
+    own, own_second, shared : float32 arrays, shape (k, B, F)
+        State features of two batches of the receiver's buffer and one of the other task's (the
+        shared batch). Shape (k, 0, 0) unless the rule needs ``features`` this round.
+    q_own, q_shared : float arrays, shape (k, B), or None
+        The receiver's online ``Q1(s, a)`` on its own batch (the transitions of ``own``) and on the
+        shared batch, after the round's self update. None unless the rule needs ``q_values``.
+    groups : int array, shape (n_tasks,)
+        The declared group of every task of the run (each task its own group if none declared).
+    align_self, align_share : float arrays, shape (k,), or None
+        ``cos(g_own, g_second)`` and ``cos(g_own, g_shared)``: ``g_x`` is the gradient of the
+        receiver's critic loss (every weight 1) on batch ``x`` with respect to its critic's
+        parameters, after the round's self update; ``own`` is the batch of that self update,
+        ``second`` another batch of the receiver's buffer, ``shared`` the shared batch with the
+        reward label of the run. None unless the rule needs ``alignment`` this round.
+    """
+
+    receiver: np.ndarray
+    other: np.ndarray
+    own: np.ndarray
+    own_second: np.ndarray
+    shared: np.ndarray
+    q_own: np.ndarray | None = None
+    q_shared: np.ndarray | None = None
+    groups: np.ndarray | None = None
+    align_self: np.ndarray | None = None
+    align_share: np.ndarray | None = None
+
+
+def rule_inputs(own, own_second, shared, receiver=None, other=None, q_own=None, q_shared=None,
+                groups=None, align_self=None, align_share=None) -> RuleInputs:
+    """:class:`RuleInputs` with defaults for what is not given: pairs ``(0, 1), (1, 2), ...``,
+    no Q-values or alignments, every task its own group."""
+    k = len(own)
+    receiver = np.arange(k) if receiver is None else np.asarray(receiver)
+    other = (receiver + 1) if other is None else np.asarray(other)
+    if groups is None:
+        groups = np.arange(max(int(receiver.max(initial=0)), int(other.max(initial=0))) + 1)
+    return RuleInputs(receiver, other, own, own_second, shared, q_own, q_shared,
+                      np.asarray(groups), align_self, align_share)
+
+
+class Rule(Protocol):
+    """A sharing rule (module docstring)."""
+
+    needs: frozenset[str]
+    features: str
+    """For a rule that needs ``features``: which, ``obs`` (the flattened observation) or
+    ``position`` (the agent's cell)."""
+
+    def init_state(self, n_tasks: int) -> Any: ...
+
+    def needs_now(self, state: Any, receivers: np.ndarray, others: np.ndarray) -> frozenset: ...
+
+    def __call__(self, inputs: RuleInputs, state: Any,
+                 rng: np.random.Generator) -> tuple[ShareDecision, Any]: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class Stateless:
+    """A :class:`Rule` without state from ``decide(inputs, rng) -> ShareDecision``."""
+
+    decide: Callable[[RuleInputs, np.random.Generator], ShareDecision]
+    needs: frozenset = frozenset()
+    features: str = "obs"
+
+    def init_state(self, n_tasks: int) -> None:
+        return None
+
+    def needs_now(self, state: Any, receivers: np.ndarray, others: np.ndarray) -> frozenset:
+        return self.needs
+
+    def __call__(self, inputs: RuleInputs, state: Any,
+                 rng: np.random.Generator) -> tuple[ShareDecision, Any]:
+        return self.decide(inputs, rng), state
+
+
+@dataclasses.dataclass(frozen=True)
+class RuleEntry:
+    """A rule as the registry knows it: what every part of otshare reads about a rule."""
+
+    name: str
+    """The name given to ``--sharing`` and written in the reports."""
+    summary: str
+    """One line for the command line's help and the docs."""
+    make: Callable[[Any], Rule]
+    """``make(options) -> Rule``; ``options`` is the config's :attr:`options_field` (None for a
+    rule without options)."""
+    options_field: str | None = None
+    """The :class:`~otshare.config.TrainConfig` field that holds the rule's options dataclass."""
+    constant_weight: float | None = None
+    """The weight of every shared sample if the rule's weight never changes (the reports then
+    draw no weight figure for it), else None."""
+    check: Callable[[Any], None] | None = None
+    """``check(config)`` raises :class:`~otshare.errors.UserError` if the config lacks what the
+    rule requires (e.g. declared task groups)."""
+    colour: str = "tab:brown"
+    """The rule's colour in every figure of the reports."""
+
+    def options(self, config: Any) -> Any:
+        """The rule's options in ``config`` (None if it has none)."""
+        return None if self.options_field is None else getattr(config, self.options_field)
+
+
+def no_distances(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``d_self`` and ``d_share`` of a rule that measures none: NaN for each of ``k`` pairs."""
+    return np.full(k, np.nan), np.full(k, np.nan)
+
+
+def decide(rule: Rule, inputs: RuleInputs, rng: np.random.Generator,
+           state: Any = None) -> ShareDecision:
+    """``rule``'s decision on ``inputs`` from ``state`` (None: its initial state for the tasks
+    ``inputs.groups`` names), for trying a rule outside training.
+
+    >>> from otshare.sharing import make_rule, rule_inputs
+    >>> x = np.zeros((1, 4, 2), np.float32)
+    >>> decide(make_rule("full"), rule_inputs(x, x, x), np.random.default_rng(0)).weight
+    array([1.])
+    """
+    if state is None:
+        state = rule.init_state(len(inputs.groups))
+    return rule(inputs, state, rng)[0]
