@@ -13,13 +13,14 @@ from typing import Literal
 from otshare import checks
 from otshare.errors import UserError
 
-__all__ = ["ActorQ", "DQNConfig", "Encoder", "PPOConfig", "SACConfig", "updates_due"]
+__all__ = ["ActorQ", "DQNConfig", "Encoder", "PPOConfig", "ReplaySettings", "SACConfig",
+           "updates_due"]
 
 Encoder = Literal["flat", "conv"]
 ActorQ = Literal["min", "mean"]
 
 
-def updates_due(hp, before: int, after: int) -> int:
+def updates_due(hp: ReplaySettings, before: int, after: int) -> int:
     """The updates a replay learner makes while each task's env steps go from ``before`` to
     ``after``: ``gradient_steps`` for every step ``s`` in ``(before, after]`` with
     ``s >= learning_starts`` and ``s % update_frequency == 0`` (``hp``: a replay learner's
@@ -64,28 +65,13 @@ def _network(cfg) -> None:
         raise UserError(f"{name}.hidden_sizes must be positive widths, got {cfg.hidden_sizes}")
 
 
-def _replay(cfg) -> None:
-    """The checks of a replay learner's replay settings (after :func:`_positive`)."""
-    name = type(cfg).__name__
-    if cfg.buffer_size < cfg.n_step:
-        raise UserError(f"{name}.buffer_size ({cfg.buffer_size}) must be >= n_step "
-                         f"({cfg.n_step}): an n-step row is extended for n - 1 steps")
-    if cfg.buffer_size < cfg.n_step * cfg.num_envs:
-        raise UserError(f"{name}.buffer_size ({cfg.buffer_size}) must be >= n_step * num_envs "
-                         f"({cfg.n_step} * {cfg.num_envs}): a round writes num_envs rows per "
-                         "task and an n-step row is extended for n - 1 rounds")
-    if cfg.learning_starts < 0:
-        raise UserError(f"{name}.learning_starts must be >= 0, got {cfg.learning_starts}")
-    if not 0.0 < cfg.tau <= 1.0:
-        raise UserError(f"{name}.tau must be in (0, 1], got {cfg.tau}")
-    if not cfg.count_bonus >= 0.0:
-        raise UserError(f"{name}.count_bonus must be >= 0 (0: no exploration bonus), got "
-                         f"{cfg.count_bonus}")
-
-
 @dataclasses.dataclass(frozen=True)
-class SACConfig:
-    """Discrete-SAC hyper-parameters; defaults are the thesis's Table 4.5."""
+class ReplaySettings:
+    """The replay settings every replay learner (SAC, DQN) takes: its buffer, how it draws from
+    it and when it updates. The trainer (:mod:`otshare.train.round`), the config checks and
+    compare's cost columns read these fields and nothing else of a learner's hyper-parameters
+    (but ``gamma``, the discount the n-step rows carry). A learner's hyper-parameters are a
+    subclass; it may give other defaults (DQN does)."""
 
     buffer_size: int = 10_000
     """Replay buffer capacity (used by trainers)."""
@@ -103,6 +89,37 @@ class SACConfig:
     """Rewards summed before bootstrapping: 1 is the one-step target (thesis); n > 1 the n-step return, cut at episode ends (used by trainers)."""
     count_bonus: float = 0.0
     """Scale beta of the count-based exploration bonus beta / sqrt(N(s')) added to every stored reward (Tang et al. 2017; otshare.train.novelty); 0: none (used by trainers)."""
+
+    def check_replay(self) -> None:
+        """``UserError`` naming the first replay setting out of range."""
+        name = type(self).__name__
+        _positive(self, ("buffer_size", "batch_size", "update_frequency", "gradient_steps",
+                         "num_envs", "n_step"))
+        if self.buffer_size < self.n_step:
+            raise UserError(f"{name}.buffer_size ({self.buffer_size}) must be >= n_step "
+                             f"({self.n_step}): an n-step row is extended for n - 1 steps")
+        if self.buffer_size < self.n_step * self.num_envs:
+            raise UserError(f"{name}.buffer_size ({self.buffer_size}) must be >= n_step * "
+                             f"num_envs ({self.n_step} * {self.num_envs}): a round writes "
+                             "num_envs rows per task and an n-step row is extended for n - 1 "
+                             "rounds")
+        if self.learning_starts < 0:
+            raise UserError(f"{name}.learning_starts must be >= 0, got {self.learning_starts}")
+        if not self.count_bonus >= 0.0:
+            raise UserError(f"{name}.count_bonus must be >= 0 (0: no exploration bonus), got "
+                             f"{self.count_bonus}")
+
+
+def _polyak(cfg) -> None:
+    if not 0.0 < cfg.tau <= 1.0:
+        raise UserError(f"{type(cfg).__name__}.tau must be in (0, 1], got {cfg.tau}")
+
+
+@dataclasses.dataclass(frozen=True)
+class SACConfig(ReplaySettings):
+    """Discrete-SAC hyper-parameters (the replay settings first); defaults are the thesis's
+    Table 4.5."""
+
     gamma: float = 0.99
     """Discount factor."""
     q_lr: float = 2e-3
@@ -139,10 +156,10 @@ class SACConfig:
             return
         if self.actor_q not in ("min", "mean"):
             raise UserError(f"SACConfig.actor_q must be 'min' or 'mean', got {self.actor_q!r}")
-        _positive(self, ("buffer_size", "batch_size", "update_frequency", "gradient_steps",
-                         "num_envs", "n_step", "q_lr", "policy_lr", "alpha_lr", "adam_eps",
-                         "target_network_frequency", "alpha"))
-        _replay(self)
+        self.check_replay()
+        _positive(self, ("q_lr", "policy_lr", "alpha_lr", "adam_eps", "target_network_frequency",
+                         "alpha"))
+        _polyak(self)
         _unit(self, ("gamma", "target_entropy_scale"))
         _network(self)
 
@@ -201,26 +218,15 @@ class PPOConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class DQNConfig:
+class DQNConfig(ReplaySettings):
     """Double DQN with a dueling head and n-step returns (the Rainbow parts that need no
     distributional head or prioritised replay); defaults as SB3's DQN where it has one."""
 
+    # the replay settings (ReplaySettings) where DQN's defaults differ, as SB3's DQN
     buffer_size: int = 100_000
-    """Replay buffer capacity (used by trainers)."""
     batch_size: int = 64
-    """Transitions per update batch (used by trainers)."""
     learning_starts: int = 1_000
-    """Env steps of uniformly random actions before the first update (used by trainers)."""
-    update_frequency: int = 1
-    """Env steps (of each task) between updates; 1 = update every env step (used by trainers)."""
-    gradient_steps: int = 1
-    """Updates each time an update is due: the replay ratio is gradient_steps / update_frequency updates per env step of each task (used by trainers)."""
-    num_envs: int = 1
-    """Environments per task, stepped together each round (batched acting; used by trainers)."""
     n_step: int = 3
-    """Rewards summed before bootstrapping, cut at episode ends (used by trainers)."""
-    count_bonus: float = 0.0
-    """Scale beta of the count-based exploration bonus beta / sqrt(N(s')) added to every stored reward (Tang et al. 2017; otshare.train.novelty); 0: none (used by trainers)."""
     gamma: float = 0.99
     """Discount factor."""
     learning_rate: float = 5e-4
@@ -255,10 +261,10 @@ class DQNConfig:
     def __post_init__(self) -> None:
         if not checks.active():  # parsing the command line: checked once parsed
             return
-        _positive(self, ("buffer_size", "batch_size", "update_frequency", "gradient_steps",
-                         "num_envs", "n_step", "learning_rate", "adam_eps", "max_grad_norm",
+        self.check_replay()
+        _positive(self, ("learning_rate", "adam_eps", "max_grad_norm",
                          "target_network_frequency", "exploration_updates"))
-        _replay(self)
+        _polyak(self)
         _unit(self, ("gamma", "epsilon_start", "epsilon_end"))
         if not 0.0 <= self.advantage_learning < 1.0:
             raise UserError("DQNConfig.advantage_learning must be in [0, 1) (0: the plain "

@@ -40,7 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from otshare.agents.config import updates_due
+from otshare.agents.config import ReplaySettings, updates_due
 from otshare.sharing.labels import Relabel, label_shared
 from otshare.sharing.protocol import Rule, ShareDecision
 from otshare.train.acting import act_and_store
@@ -59,7 +59,7 @@ class RoundContext:
 
     learner: ModuleType  # the replay learner's module
     steps: ReplaySteps
-    hp: Any  # the learner's hyper-parameters (replay settings among them)
+    hp: ReplaySettings  # the learner's hyper-parameters, replay settings first
     rule: Rule
     groups: np.ndarray  # (n,) group id per task
     share_reward: str
