@@ -19,7 +19,8 @@ import numpy as np
 
 from otshare.train.buffer import Transitions
 
-__all__ = ["ReplaySteps", "overlap_rule", "replay_steps", "stack", "to_batch"]
+__all__ = ["ReplaySteps", "alignment_step", "overlap_rule", "q_values_step", "replay_steps",
+           "stack", "to_batch"]
 
 
 def stack(trees: list) -> Any:
@@ -82,6 +83,14 @@ def replay_steps(learner: ModuleType) -> ReplaySteps:
         states, key = share_updates(states, share_batches, share_weights, key)
         return states, metrics, key
 
+    return ReplaySteps(act_all, jax.jit(self_updates), share_step, jax.jit(share_updates),
+                       jax.jit(weighted_updates), q_values_step(learner),
+                       alignment_step(learner))
+
+
+def q_values_step(learner: ModuleType):
+    """The jitted ``q_values`` call of :class:`ReplaySteps` for a replay learner's module."""
+
     @jax.jit
     def q_values(states, own_obs, own_action, shared_obs, shared_action):
         """Each task's online ``Q1(s, a)`` on its own batch and on the batches shared with it.
@@ -98,6 +107,12 @@ def replay_steps(learner: ModuleType) -> ReplaySteps:
 
         return jax.vmap(per_task, in_axes=(0, 0, 0, 1, 1))(states, own_obs, own_action,
                                                             shared_obs, shared_action)
+
+    return q_values
+
+
+def alignment_step(learner: ModuleType):
+    """The jitted ``alignment`` call of :class:`ReplaySteps` for a replay learner's module."""
 
     @jax.jit
     def alignment(states, own, second, shared):
@@ -120,8 +135,7 @@ def replay_steps(learner: ModuleType) -> ReplaySteps:
 
         return jax.vmap(per_task, in_axes=(0, 0, 0, 1))(states, own, second, shared)
 
-    return ReplaySteps(act_all, jax.jit(self_updates), share_step, jax.jit(share_updates),
-                       jax.jit(weighted_updates), q_values, alignment)
+    return alignment
 
 
 def overlap_rule() -> bool:
