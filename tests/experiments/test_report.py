@@ -8,7 +8,7 @@ import pytest
 from otshare import checks
 from otshare.config import TrainConfig
 from otshare.experiments.report import build_report
-from otshare.experiments.reproduce import CORNER_TASKS
+from otshare.experiments.thesis_setup import CORNER_TASKS
 from otshare.experiments.presets import multicolor_task_labels
 
 STEPS = np.arange(1, 13) * 100  # total steps of 12 evaluations

@@ -3,12 +3,14 @@
 import pytest
 
 from otshare.experiments import reproduce as R
+from otshare.experiments.sweep import SWEEP_FILE
+from otshare.experiments.thesis_setup import THESIS_PPO_SEEDS
 
 
 def test_full_experiments_follow_the_thesis(tmp_path):
     ppo = R.experiment_specs("ppo-corner", tmp_path)
     assert len(ppo) == 15  # 3 rooms x 5 seeds, Table 4.3
-    assert {s.config.seed for s in ppo} == set(R.THESIS_PPO_SEEDS)
+    assert {s.config.seed for s in ppo} == set(THESIS_PPO_SEEDS)
     assert all(s.config.algo == "ppo" and s.config.total_steps == 100_000
                and s.config.eval_episodes == 100 for s in ppo)
     lr = R.experiment_specs("left-right", tmp_path)
@@ -51,15 +53,15 @@ def test_an_interrupted_invocation_keeps_the_first_start_and_is_counted(tmp_path
     import json
 
     # what a sweep killed mid-way leaves: its record with "finished": None
-    (tmp_path / R.SWEEP_FILE).write_text(json.dumps(
+    (tmp_path / SWEEP_FILE).write_text(json.dumps(
         {"quick": False, "experiments": ["toy"], "started": "2026-01-01T00:00:00+0000",
          "finished": None, "command": ["otshare", "reproduce"]}))
     path = R.reproduce(tmp_path, only="toy", progress=False)
-    sweep = json.loads((tmp_path / R.SWEEP_FILE).read_text())
+    sweep = json.loads((tmp_path / SWEEP_FILE).read_text())
     assert sweep["first_started"] == "2026-01-01T00:00:00+0000"
     assert sweep["interrupted_invocations"] == 1 and sweep["invocations"] == 1
     assert "1 interrupted one(s)" in path.read_text()
     R.reproduce(tmp_path, only="toy", progress=False)  # a clean second run adds no interruption
-    sweep = json.loads((tmp_path / R.SWEEP_FILE).read_text())
+    sweep = json.loads((tmp_path / SWEEP_FILE).read_text())
     assert sweep["interrupted_invocations"] == 1 and sweep["invocations"] == 2
     assert sweep["first_started"] == "2026-01-01T00:00:00+0000"

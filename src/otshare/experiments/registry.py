@@ -6,12 +6,12 @@
 * ``experiment``: a thesis or beyond experiment of ``otshare reproduce``, by name (its runs:
   :func:`otshare.experiments.reproduce.experiment_specs`);
 * ``sizes``: ``full`` or ``quick``, how big the experiments are
-  (:class:`~otshare.experiments.reproduce.Sizes`);
+  (:class:`~otshare.experiments.thesis_setup.Sizes`);
 * ``beyond suite``: a suite's entry in the beyond-the-thesis plan
   (:class:`~otshare.experiments.beyond.BeyondSuite`).
 
-Each name is looked up in one place, beside its definition: :func:`~otshare.experiments.presets.get_preset`,
-:func:`~otshare.experiments.suites.get_suite`, :func:`~otshare.agents.settings.learner_setting`
+Each name is looked up in one place, beside its definition:
+:func:`~otshare.experiments.presets.get_preset`, :func:`~otshare.experiments.suites.get_suite`, :func:`~otshare.agents.settings.learner_setting`
 (each miss reads ``unknown suite 'x'; choose one of a, b, c``,
 :func:`otshare.experiments.named.unknown`). This module finds the tables by kind for the command
 line (its ``--help`` and its errors list the names; :func:`train_defaults` gives the defaults of
@@ -64,7 +64,7 @@ def _experiments() -> Mapping[str, Any]:
 
 
 def _sizes() -> Mapping[str, Any]:
-    from otshare.experiments.reproduce import SIZES
+    from otshare.experiments.thesis_setup import SIZES
 
     return SIZES
 

@@ -12,8 +12,10 @@ name           what                                                             
                ot, cds, oracle and reward labels (:mod:`otshare.experiments.beyond`)
 =============  =======================================================================  ==========
 
-``quick=True`` gives a reduced version of every experiment (fewer seeds and steps, see
-:data:`QUICK` and ``docs/reproduce.md``) sized to finish within 15 minutes on a 2-core machine;
+The thesis experiments' tasks, seeds, rules and sizes are
+:mod:`otshare.experiments.thesis_setup`'s. ``quick=True`` gives a reduced version of every
+experiment (fewer seeds and steps, see :data:`~otshare.experiments.thesis_setup.QUICK` and
+``docs/reproduce.md``) sized to finish within 15 minutes on a 2-core machine;
 its run names start with ``quick-`` and the report says QUICK in its title and every caption.
 
 Layout of a sweep directory::
@@ -35,6 +37,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from otshare.errors import UserError
+from otshare.experiments.beyond import EXPERIMENT as BEYOND
 from otshare.experiments.named import unknown
 from otshare.experiments.runner import RunSpec
 from otshare.experiments.sweep import (
@@ -46,77 +49,28 @@ from otshare.experiments.sweep import (
     read_record,
     run_recorded,
 )
+from otshare.experiments.thesis_setup import (
+    AGENT_COUNTS,
+    CORNER_TASKS,
+    SIZES,
+    THESIS_EXPERIMENTS,
+    THESIS_RULES,
+)
 from otshare.provenance import command_line, machine_info
 
 __all__ = [
-    "CORNER_TASKS",
     "EXPERIMENTS",
-    "FULL",
-    "QUICK",
-    "SIZES",
-    "SWEEP_FILE",
-    "THESIS_PPO_SEEDS",
     "VISITATION_EPISODES",
     "experiment_specs",
     "reproduce",
     "visitation_post",
 ]
 
-EXPERIMENTS: tuple[str, ...] = ("toy", "ppo-corner", "left-right", "multicolor", "beyond")
+EXPERIMENTS: tuple[str, ...] = (*THESIS_EXPERIMENTS, BEYOND)
 """Experiment names, in the order they run (and appear in the report)."""
-
-CORNER_TASKS: dict[str, str] = {
-    "TopLeft": "OTShare/EmptyRoom-TopLeft-v0",
-    "TopRight": "OTShare/EmptyRoom-TopRight-v0",
-    "BottomRight": "OTShare/EmptyRoom-BottomRight-v0",
-}
-"""Settings of Sec. 4.1.2 (thesis names without the ``MiniGrid-`` prefix) and their task ids."""
-
-THESIS_PPO_SEEDS: tuple[int, ...] = (456, 579, 702, 825, 948)
-"""The seeds of thesis Table 4.3."""
 
 VISITATION_EPISODES = 100
 """Episodes of each trained PPO policy rolled out for its heatmap (thesis Fig. 4.4: 100)."""
-
-LEFT_RIGHT_TASKS = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
-THESIS_RULES = ("none", "full", "ot")
-"""The sharing rules of the thesis's SAC experiments (left-right, multicolor)."""
-AGENT_COUNTS = (2, 4, 6)
-
-
-@dataclasses.dataclass(frozen=True)
-class Sizes:
-    """How big each experiment is (the full thesis settings, or the quick reduction)."""
-
-    ppo_seeds: tuple[int, ...]
-    ppo_steps: int  # per room
-    ppo_eval_episodes: int
-    left_right_seeds: tuple[int, ...]
-    left_right_steps: int  # total, both agents
-    multicolor_seeds: tuple[int, ...]
-    multicolor_steps: int  # total, all agents
-    eval_points: int  # evaluations per SAC run
-    eval_episodes: int
-
-
-FULL = Sizes(
-    ppo_seeds=THESIS_PPO_SEEDS, ppo_steps=100_000, ppo_eval_episodes=100,
-    left_right_seeds=(0, 1), left_right_steps=100_000,
-    multicolor_seeds=(0, 1, 2, 3), multicolor_steps=100_000,
-    eval_points=25, eval_episodes=10,
-)
-"""The thesis's settings: Table 4.2 / 4.5, five PPO seeds, two left-right seeds, four multicolor."""
-
-QUICK = Sizes(
-    ppo_seeds=THESIS_PPO_SEEDS[:2], ppo_steps=15_000, ppo_eval_episodes=100,
-    left_right_seeds=(0, 1), left_right_steps=4_000,
-    multicolor_seeds=(0, 1), multicolor_steps=6_000,
-    eval_points=10, eval_episodes=5,
-)
-"""Reduced for ``--quick`` (measured to fit 15 minutes on 2 cores, see docs/reproduce.md)."""
-
-SIZES: dict[str, Sizes] = {"full": FULL, "quick": QUICK}
-"""The sizes by name (kind ``sizes`` of :mod:`otshare.experiments.registry`)."""
 
 
 def _eval_every(total_steps: int, n_tasks: int, points: int) -> int:
@@ -133,7 +87,7 @@ def experiment_specs(name: str, out: Path, quick: bool = False) -> list[RunSpec]
 
     if name not in EXPERIMENTS:
         raise unknown("experiment", name, EXPERIMENTS)
-    if name == "beyond":
+    if name == BEYOND:
         from otshare.experiments.beyond import beyond_specs
 
         return beyond_specs(out, quick)
@@ -276,7 +230,7 @@ def reproduce(
     def before_runs() -> None:
         if "toy" in names:
             _toy(out)
-        if "beyond" in names:
+        if BEYOND in names:
             from otshare.experiments.beyond import write_plans
 
             write_plans(out, quick, extra=_suite_record(record))
@@ -284,7 +238,7 @@ def reproduce(
     written = run_recorded(sweep_path, previous, record, specs,
                            RunOptions(backend, workers, address, progress),
                            before_runs=before_runs, count_invocations=True)
-    if "beyond" in names:
+    if BEYOND in names:
         from otshare.experiments.beyond import write_plans
 
         write_plans(out, quick, written["outcomes"], _suite_record(written))

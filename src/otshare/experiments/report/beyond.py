@@ -30,7 +30,7 @@ import numpy as np
 from otshare.experiments import aggregate as agg
 from otshare.experiments.beyond import EXPERIMENT, PLAN
 from otshare.experiments.comparison import COMPARE_FILE
-from otshare.experiments.report.common import N_BOOT, _diff, _Doc
+from otshare.experiments.report.common import N_BOOT, Doc, diff_ci
 from otshare.experiments.report.compare import (
     ArmResults,
     build_compare_report,
@@ -66,7 +66,7 @@ def beyond_claims(suite: str, tasks: list[str], group_ids: tuple[int, ...],
     if {"ot", "none"} <= has:
         parts, worst = [], None
         for t, task in enumerate(tasks):
-            d = _diff(arms["ot"].auc[:, t:t + 1], arms["none"].auc[:, t:t + 1])
+            d = diff_ci(arms["ot"].auc[:, t:t + 1], arms["none"].auc[:, t:t + 1])
             parts.append(not_worse(d))
             if worst is None or d.low < worst[1].low:
                 worst = (task, d)
@@ -76,9 +76,9 @@ def beyond_claims(suite: str, tasks: list[str], group_ids: tuple[int, ...],
                             f"every task: {VERDICT_TEXTS['not_worse']} (margin {MARGIN})"))
     if {"ot", "full", "none"} <= has:
         gains = [t for t in range(len(tasks)) if greater(
-            _diff(arms["full"].auc[:, t:t + 1], arms["none"].auc[:, t:t + 1])) == "reproduced"]
+            diff_ci(arms["full"].auc[:, t:t + 1], arms["none"].auc[:, t:t + 1])) == "reproduced"]
         if gains:
-            ds = [(tasks[t], _diff(arms["ot"].auc[:, t:t + 1], arms["full"].auc[:, t:t + 1]))
+            ds = [(tasks[t], diff_ci(arms["ot"].auc[:, t:t + 1], arms["full"].auc[:, t:t + 1]))
                   for t in gains]
             verdict = combine([not_worse(d) for _, d in ds])
             ours = "; ".join(f"{short_task(task, True)}: ot - full {d.format()}" for task, d in ds)
@@ -99,21 +99,21 @@ def beyond_claims(suite: str, tasks: list[str], group_ids: tuple[int, ...],
                                 f"{VERDICT_TEXTS['above']} (threshold {RECOVERY})"))
     for base in ("cds", "oracle"):
         if {"ot", base} <= has:
-            d = _diff(arms["ot"].auc, arms[base].auc)
+            d = diff_ci(arms["ot"].auc, arms[base].auc)
             claims.append(Claim(suite, f"ot is not worse than {base}", "-",
                                 f"AUC ot - {base} {d.format()}", not_worse(d),
                                 f"{VERDICT_TEXTS['not_worse']} (margin {MARGIN})"))
     for label in ("relabel", "zero"):
         for rule in ("full", "ot"):
             if {rule, f"{rule}+{label}"} <= has:
-                d = _diff(arms[f"{rule}+{label}"].auc, arms[rule].auc)
+                d = diff_ci(arms[f"{rule}+{label}"].auc, arms[rule].auc)
                 claims.append(Claim(suite, f"{label} labels beat source labels ({rule})", "-",
                                     f"AUC {rule}+{label} - {rule} {d.format()}", greater(d),
                                     f"{VERDICT_TEXTS['greater']} (margin {MARGIN})"))
     return claims
 
 
-def section_beyond(doc: _Doc, root: Path) -> list[Claim]:
+def section_beyond(doc: Doc, root: Path) -> list[Claim]:
     """Add the experiment's section (one compare report per suite, then the claims); return the
     claims (empty, and the section omitted, if the experiment was not run)."""
     import json

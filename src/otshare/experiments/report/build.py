@@ -23,10 +23,10 @@ from otshare.experiments.report.beyond import WORDS, section_beyond
 from otshare.experiments.report.common import (
     N_BOOT,
     REPORT_FILE,
+    Doc,
     Run,
-    _Doc,
-    _header_end,
-    _jsonable,
+    header_end,
+    jsonable,
     load_runs,
 )
 from otshare.experiments.report.compare import (
@@ -38,8 +38,7 @@ from otshare.experiments.report.compare import (
 from otshare.experiments.report.single import single_run
 from otshare.experiments.report.verdicts import VERDICTS
 from otshare.experiments.sweep import SWEEP_FILE, read_record
-
-THESIS_SECTIONS = ("toy", "ppo-corner", "left-right", "multicolor")
+from otshare.experiments.thesis_setup import FULL, QUICK, THESIS_EXPERIMENTS
 
 
 def _in_comparison(run: Run, root: Path) -> bool:
@@ -52,7 +51,7 @@ def _in_comparison(run: Run, root: Path) -> bool:
     return False
 
 
-def _header(doc: _Doc, sweep: dict) -> None:
+def _header(doc: Doc, sweep: dict) -> None:
     m = sweep.get("machine", {})
     wall = sweep.get("wall_time_s")
     doc.add(f"- date: first started {sweep.get('first_started', sweep.get('started'))}, "
@@ -104,7 +103,7 @@ def _differences(settings: Sequence[str]) -> list[str]:
     return [", ".join(f"{k}={f.get(k, '-')}" for k in keys) for f in flats]
 
 
-def _other_runs(doc: _Doc, root: Path, runs: list[Run]) -> None:
+def _other_runs(doc: Doc, root: Path, runs: list[Run]) -> None:
     """Runs of no thesis experiment: one comparison per setting (:func:`setting_of`: tasks,
     budget, learner, ...), its arms x seeds; a repeated seed of an arm counted once."""
     by_setting: dict[str, list[Run]] = {}
@@ -127,16 +126,7 @@ def _other_runs(doc: _Doc, root: Path, runs: list[Run]) -> None:
         compare_sections(doc, root, plan, arms, figure_prefix=f"runs{k}_" if k else "")
 
 
-def _thesis_budgets(name: str) -> tuple[int, int]:
-    """Total steps of a thesis experiment's run in the full and in the quick reproduction."""
-    from otshare.experiments.reproduce import FULL, QUICK
-
-    attr = {"ppo-corner": "ppo_steps", "left-right": "left_right_steps"}.get(
-        name, "multicolor_steps")
-    return getattr(FULL, attr), getattr(QUICK, attr)
-
-
-def _thesis_runs(doc: _Doc, by_exp: dict[str, list[Run]]) -> None:
+def _thesis_runs(doc: Doc, by_exp: dict[str, list[Run]]) -> None:
     """Keep one budget per thesis section (the most runs; on a tie the larger) and one run per
     seed and rule; move the others to ``other`` (reported as runs of their own), and say so."""
     moved = []
@@ -158,7 +148,7 @@ def _thesis_runs(doc: _Doc, by_exp: dict[str, list[Run]]) -> None:
                 seen.add(key)
                 keep.append(r)
             moved += [r for b, rs in budgets.items() if b != best for r in rs]
-            full, quick = _thesis_budgets(name)
+            full, quick = FULL.steps(name), QUICK.steps(name)
             if best[0] not in (full, quick):
                 doc.add(f"The {name} runs here ({part} task(s)) have {best[0]} total steps, "
                         f"neither the thesis's {full} nor the quick reproduction's {quick}: "
@@ -203,7 +193,7 @@ def build_report(sweep_dir: Path) -> Path:
         )
     single = (root / "config.json").is_file()
     quick = bool(sweep.get("quick")) or any(r.name.startswith("quick-") for r in runs)
-    doc = _Doc(quick)
+    doc = Doc(quick)
     if single:
         title = f"otshare: run {root.name}"
     elif sweep:
@@ -232,7 +222,7 @@ def build_report(sweep_dir: Path) -> Path:
             by_exp.setdefault(thesis.experiment_of(r), []).append(r)
         _thesis_runs(doc, by_exp)
         requested = sweep.get("experiments") if sweep else [
-            name for name in THESIS_SECTIONS
+            name for name in THESIS_EXPERIMENTS
             if by_exp.get(name) or (name == "toy" and (root / "toy" / "table.json").is_file())]
         if "toy" in requested:
             thesis.section_toy(doc, root)
@@ -260,13 +250,13 @@ def build_report(sweep_dir: Path) -> Path:
         counts = {WORDS[v]: sum(c.verdict == v for c in beyond_claims) for v in VERDICTS}
         doc.add("Beyond the thesis: " + ", ".join(f"{n} {v}" for v, n in counts.items())
                 + " (section below; rules: docs/beyond.md).", "")
-    lines = body[:_header_end(body)] + doc.lines + body[_header_end(body):]
+    lines = body[:header_end(body)] + doc.lines + body[header_end(body):]
     path = root / REPORT_FILE
     path.write_text("\n".join(lines).rstrip() + "\n")
     (root / "report.json").write_text(json.dumps({
         "quick": quick,
         "claims": [c.__dict__ for c in doc.claims],
         "beyond_claims": [{**c.__dict__, "verdict": WORDS[c.verdict]} for c in beyond_claims],
-        "data": _jsonable(doc.data),
+        "data": jsonable(doc.data),
     }, indent=2) + "\n")
     return path

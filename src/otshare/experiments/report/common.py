@@ -1,6 +1,7 @@
 """What every report shares: loading run directories, the document builder, curves and CIs.
 
-Pure helpers over the files a run writes (``config.json``, ``metrics.csv``, ``sharing.csv``,
+Every name here without an underscore is shared by the report modules. Pure helpers over the
+files a run writes (``config.json``, ``metrics.csv``, ``sharing.csv``,
 ``done.json``); the statistics are :mod:`otshare.experiments.aggregate`'s.
 """
 
@@ -16,13 +17,14 @@ import numpy as np
 
 from otshare.experiments import aggregate as agg
 from otshare.experiments.report.verdicts import Claim
+from otshare.sharing import RULES
 from otshare.train.run_dir import RunPaths, is_finished, read_rows
 
 REPORT_FILE = "report.md"
 FIG_DIR = "figures"
 N_BOOT = 2000
-SETUP_COLOURS = {"none": "tab:gray", "full": "tab:orange", "ot": "tab:blue", "cds": "tab:green",
-                 "oracle": "tab:purple", "align": "tab:red"}
+SETUP_COLOURS = {name: entry.colour for name, entry in RULES.items()}
+"""Each rule's colour in the figures, from the rule registry."""
 
 
 def arm_colour(name: str) -> str | None:
@@ -66,7 +68,12 @@ class Run:
         return tuple(self.config.get("tasks", ()))
 
 
-def _f(v) -> float:
+def to_float(v) -> float:
+    """``float(v)``, NaN for a value that is none (an empty CSV cell, None).
+
+    >>> to_float("0.5"), to_float("")
+    (0.5, nan)
+    """
     try:
         return float(v)
     except (TypeError, ValueError):
@@ -90,7 +97,11 @@ def load_runs(root: Path) -> list[Run]:
 
 
 # --------------------------------------------------------------------------- helpers
-class _Doc:
+class Doc:
+    """A report being written: its markdown ``lines``, the thesis ``claims`` with their
+    verdicts, and the ``data`` that goes to its JSON. With ``quick`` every caption says QUICK
+    (:meth:`cap`)."""
+
     def __init__(self, quick: bool):
         self.quick = quick
         self.lines: list[str] = []
@@ -98,9 +109,11 @@ class _Doc:
         self.data: dict = {}
 
     def cap(self, text: str) -> str:
+        """``text`` as a caption: labelled QUICK in a quick report."""
         return ("QUICK (reduced seeds and steps): " if self.quick else "") + text
 
     def add(self, *lines: str) -> None:
+        """Append ``lines`` (markdown, one string a line)."""
         self.lines.extend(lines)
 
     def table(self, header: Sequence[str], rows: Sequence[Sequence], caption: str,
@@ -114,14 +127,15 @@ class _Doc:
         self.add("")
 
     def figure(self, path: Path, root: Path, caption: str) -> None:
+        """The image at ``path`` (linked relative to the report's ``root``) and its caption."""
         rel = path.relative_to(root)
         self.add(f"![{self.cap(caption)}]({rel.as_posix()})", "", f"*{self.cap(caption)}*", "")
 
 
-def save_figure(doc: _Doc, fig, root: Path, filename: str, caption: str) -> Path:
+def save_figure(doc: Doc, fig, root: Path, filename: str, caption: str) -> Path:
     """Lay ``fig`` out, write it as ``root/figures/filename``, close it and add it to ``doc``
     with ``caption``; return its path."""
-    plt = _plt()
+    plt = pyplot()
     fig.tight_layout()
     path = root / FIG_DIR / filename
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -131,13 +145,20 @@ def save_figure(doc: _Doc, fig, root: Path, filename: str, caption: str) -> Path
     return path
 
 
-def _fmt(x: float, digits: int = 3) -> str:
+def fmt(x: float, digits: int = 3) -> str:
+    """``x`` with ``digits`` decimals; ``nan`` for a value that is none or NaN.
+
+    >>> fmt(0.12345), fmt(2.0, 1), fmt(float("nan"))
+    ('0.123', '2.0', 'nan')
+    """
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "nan"
     return f"{x:.{digits}f}"
 
 
-def _plt():
+def pyplot():
+    """``matplotlib.pyplot`` on the file-only Agg backend (imported on first use: the command
+    line starts without matplotlib)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -146,7 +167,9 @@ def _plt():
     return plt
 
 
-def _curve(runs: Sequence[Run], y: str = "eval_return") -> agg.Curve | None:
+def curve_of(runs: Sequence[Run], y: str = "eval_return") -> agg.Curve | None:
+    """The learning curve of column ``y`` over ``runs`` (:func:`otshare.experiments.aggregate.
+    learning_curve`, :data:`N_BOOT` resamples); None when no run has an evaluation yet."""
     rows = {r.name: r.metrics for r in runs if r.metrics}
     if not rows:
         return None
@@ -154,8 +177,8 @@ def _curve(runs: Sequence[Run], y: str = "eval_return") -> agg.Curve | None:
     return curve if curve.steps.size else None
 
 
-def _per_run(curve: agg.Curve, until_frac: float | None = None, last_frac: float | None = None,
-             total: float | None = None) -> np.ndarray:
+def per_run(curve: agg.Curve, until_frac: float | None = None, last_frac: float | None = None,
+            total: float | None = None) -> np.ndarray:
     """(runs, tasks) of the curve's normalised AUC up to a fraction of training, or of the mean
     over the last fraction of the evaluation points."""
     v = np.moveaxis(curve.values, 1, -1)  # (runs, tasks, steps)
@@ -168,11 +191,15 @@ def _per_run(curve: agg.Curve, until_frac: float | None = None, last_frac: float
     return agg.auc(curve.steps, v, until)
 
 
-def _diff(a: np.ndarray, b: np.ndarray) -> agg.CI:
+def diff_ci(a: np.ndarray, b: np.ndarray) -> agg.CI:
+    """The stratified bootstrap CI of ``mean(a) - mean(b)`` for two (runs, tasks) arrays
+    (:func:`otshare.experiments.aggregate.bootstrap_groups`, :data:`N_BOOT` resamples)."""
     return agg.bootstrap_groups([a, b], lambda g: g[0].mean() - g[1].mean(), N_BOOT)
 
 
-def _plot_curves(ax, curves: dict[str, agg.Curve], title: str, ylabel: str = "eval return"):
+def plot_curves(ax, curves: dict[str, agg.Curve], title: str, ylabel: str = "eval return"):
+    """Draw each arm's mean curve with its CI band on ``ax``, in its colour (:func:`arm_colour`),
+    labelled with its number of runs."""
     for name, c in curves.items():
         colour = arm_colour(name)
         ax.plot(c.steps, c.mean, label=f"{name} (n={len(c.runs)})", color=colour)
@@ -184,27 +211,39 @@ def _plot_curves(ax, curves: dict[str, agg.Curve], title: str, ylabel: str = "ev
     ax.legend(fontsize=7)
 
 
-def _ci_str(values) -> str:
+def ci_text(values) -> str:
+    """The mean of ``values`` (NaNs left out) with its bootstrap CI, as text; ``-`` for none."""
     values = [v for v in values if not math.isnan(v)]
     if not values:
         return "-"
     return agg.bootstrap_ci(np.array(values), agg.mean, N_BOOT).format()
 
 
-def _header_end(lines: list[str]) -> int:
+def header_end(lines: list[str]) -> int:
+    """The index of the first section heading (``## ``) of a report's ``lines``, where a
+    summary goes after the header; ``len(lines)`` if there is none.
+
+    >>> header_end(["# title", "- date", "## first"])
+    2
+    """
     for i, line in enumerate(lines):
         if line.startswith("## "):
             return i
     return len(lines)
 
 
-def _jsonable(x):
+def jsonable(x):
+    """``x`` (nested dicts, lists, NumPy arrays and scalars) as plain JSON values; NaN as None.
+
+    >>> jsonable({1: np.array([0.5, np.nan]), "n": np.int64(3)})
+    {'1': [0.5, None], 'n': 3}
+    """
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
+        return jsonable(x.tolist())
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, (np.floating, float)):
         return None if math.isnan(float(x)) else float(x)
     if isinstance(x, np.integer):

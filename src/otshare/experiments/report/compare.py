@@ -40,15 +40,15 @@ from otshare.experiments import aggregate as agg
 from otshare.experiments.comparison import COMPARE_FILE, MIN_TASKS, RUNS_DIR, arm_of
 from otshare.experiments.report.alone import alone_table
 from otshare.experiments.report.common import (
+    Doc,
     Run,
-    _curve,
-    _Doc,
-    _fmt,
-    _jsonable,
-    _per_run,
-    _plot_curves,
-    _plt,
+    curve_of,
+    fmt,
+    jsonable,
     load_runs,
+    per_run,
+    plot_curves,
+    pyplot,
     save_figure,
 )
 from otshare.experiments.report.costs import RunCost, run_cost
@@ -143,11 +143,11 @@ def load_arms(source: Path | Sequence[Run], order: Sequence[str] = (),
         for r in sorted(by_arm[name], key=lambda r: (r.seed, str(r.path))):
             (repeats if r.seed in seen else group).append(r)
             seen.add(r.seed)
-        curve = _curve(group)
+        curve = curve_of(group)
         if curve is None:
             continue
-        out[name] = ArmResults(name, group, curve, _per_run(curve),
-                               _per_run(curve, last_frac=FINAL_FRAC), repeats)
+        out[name] = ArmResults(name, group, curve, per_run(curve),
+                               per_run(curve, last_frac=FINAL_FRAC), repeats)
     return out, [r for r in runs if not r.finished]
 
 
@@ -163,7 +163,7 @@ def _without_band(curve: agg.Curve) -> agg.Curve:
     return dataclasses.replace(curve, low=nan, high=nan)
 
 
-def _protection(doc: _Doc, verdicts: Judgement, tasks: Sequence[str]) -> dict:
+def _protection(doc: Doc, verdicts: Judgement, tasks: Sequence[str]) -> dict:
     """The protection table of :func:`~otshare.experiments.report.judge.judge`'s verdicts
     (every arm but the baselines, against the stronger baseline, with the gain over ``full``
     beside it); its numbers, or {} without a ``none`` arm."""
@@ -187,12 +187,12 @@ def _protection(doc: _Doc, verdicts: Judgement, tasks: Sequence[str]) -> dict:
 
 
 # --------------------------------------------------------------------------- figures
-def _plot_arms(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequence[str],
+def _plot_arms(doc: Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequence[str],
                title: str, prefix: str = "") -> None:
-    plt = _plt()
+    plt = pyplot()
     n = len(tasks)
     fig, axes = plt.subplots(1, 1 + n, figsize=(4.2 * (1 + n), 3.6), squeeze=False)
-    _plot_curves(axes[0][0], {a.name: a.curve if a.enough_seeds else _without_band(a.curve)
+    plot_curves(axes[0][0], {a.name: a.curve if a.enough_seeds else _without_band(a.curve)
                               for a in arms.values()}, "mean over tasks")
     for t, ax in enumerate(axes[0][1:]):
         per_task = {}
@@ -203,7 +203,7 @@ def _plot_arms(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequen
                                          np.array([x.low for x in ci]),
                                          np.array([x.high for x in ci]), c.values[..., t:t + 1],
                                          c.runs, (c.tasks[t],))
-        _plot_curves(ax, per_task, short_task(tasks[t], True))
+        plot_curves(ax, per_task, short_task(tasks[t], True))
     fig.suptitle(doc.cap(title), fontsize=10)
     save_figure(doc, fig, root, f"{prefix}learning_curves.png",
                 "evaluation return: mean over tasks (left) and per task, mean over seeds with "
@@ -211,7 +211,7 @@ def _plot_arms(doc: _Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequen
 
 
 # --------------------------------------------------------------------------- the report
-def _few_seeds_note(doc: _Doc, arms: dict[str, ArmResults]) -> None:
+def _few_seeds_note(doc: Doc, arms: dict[str, ArmResults]) -> None:
     few = [a for a in arms.values() if not a.enough_seeds]
     if few:
         doc.add(f"Intervals and verdicts need at least {MIN_SEEDS} seeds per rule "
@@ -223,7 +223,7 @@ def _few_seeds_note(doc: _Doc, arms: dict[str, ArmResults]) -> None:
                 "counted again): " + ", ".join(r.name for r in repeats), "")
 
 
-def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResults],
+def compare_sections(doc: Doc, root: Path, plan: dict, arms: dict[str, ArmResults],
                      figure_prefix: str = "") -> dict:
     """Add the comparison's tables and figures to ``doc`` (figures named ``figure_prefix`` +
     ``learning_curves.png`` / ``weights.png``); return its numbers (for JSON)."""
@@ -245,7 +245,7 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
         warm = [c.warmup_s for c in costs]
         walls = [c.run_s for c in costs]
         rows.append((a.name, _seeds_cell(a), _cell(auc), _cell(auc_iqm), _cell(fin),
-                     _fmt(nanmean(ups), 0), _fmt(nanmean(warm), 1), _fmt(nanmean(walls), 0)))
+                     fmt(nanmean(ups), 0), fmt(nanmean(warm), 1), fmt(nanmean(walls), 0)))
         data["arms"][a.name] = {"seeds": [r.seed for r in a.runs], "auc": auc.__dict__,
                                 "auc_iqm": auc_iqm.__dict__,
                                 "final": fin.__dict__, "auc_per_run": a.auc,
@@ -299,7 +299,7 @@ def compare_sections(doc: _Doc, root: Path, plan: dict, arms: dict[str, ArmResul
                 corr_txt = "-"
             else:
                 corr_txt = _cell(_ci(corr[np.isfinite(corr)], arms[name].enough_seeds))
-            wrows.append((name, _fmt(nanmean(off)), _fmt(np.nanmin(off)), _fmt(np.nanmax(off)),
+            wrows.append((name, fmt(nanmean(off)), fmt(np.nanmin(off)), fmt(np.nanmax(off)),
                           corr_txt))
         doc.table(("rule", "mean weight", "min pair", "max pair",
                    "rank correlation with the groups [95% CI]"), wrows,
@@ -386,7 +386,7 @@ def build_compare_report(root: Path) -> Path:
                          "now): report its runs one by one with otshare report RUN_DIR")
     arms, unfinished = load_arms(root, plan.get("arms", []), plan.get("base"))
     quick = bool(plan.get("quick"))
-    doc = _Doc(quick)
+    doc = Doc(quick)
     doc.add(f"# {_title(plan)}" + (" (QUICK: reduced seeds and steps)" if quick else ""), "")
     base = plan.get("base", {})
     n = max(len(plan.get("tasks", [])), 1)
@@ -423,6 +423,6 @@ def build_compare_report(root: Path) -> Path:
     else:
         data = compare_sections(doc, root, plan, arms)
     (root / REPORT_FILE).write_text("\n".join(doc.lines).rstrip() + "\n")
-    plan["results"] = _jsonable(data)
+    plan["results"] = jsonable(data)
     write_record(plan_path, plan)
     return root / REPORT_FILE

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 
 from otshare.agents.config import updates_due
-from otshare.experiments.report.common import Run, _f
+from otshare.experiments.report.common import Run, to_float
 from otshare.train.run_dir import read_done
 
 __all__ = ["RunCost", "run_cost"]
@@ -53,14 +53,14 @@ def run_cost(run: Run) -> RunCost:
                              gradient_steps=int(hp.get("gradient_steps", 1)))
     wall: dict[int, float] = {}
     for row in run.metrics:
-        step, t = _f(row.get("agent_step")), _f(row.get("wall_time_s"))
+        step, t = to_float(row.get("agent_step")), to_float(row.get("wall_time_s"))
         if not (math.isnan(step) or math.isnan(t)):
             wall[int(step)] = t
     share: dict[int, float] = {}
     # with share_update "mixed" the shared rows are in the receiver's one update: none extra
     if cfg.get("sharing", "none") != "none" and cfg.get("share_update") != "mixed":
         for row in run.sharing:
-            step, k = _f(row.get("agent_step")), _f(row.get("updates"))
+            step, k = to_float(row.get("agent_step")), to_float(row.get("updates"))
             if not (math.isnan(step) or math.isnan(k)):
                 share[int(step)] = share.get(int(step), 0.0) + k
     steps = sorted(wall)

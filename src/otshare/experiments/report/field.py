@@ -16,9 +16,9 @@ import numpy as np
 from otshare.experiments import aggregate as agg
 from otshare.experiments.report.common import (
     N_BOOT,
-    _Doc,
-    _plt,
+    Doc,
     arm_colour,
+    pyplot,
     save_figure,
 )
 from otshare.experiments.report.pairs import cell, improvement_or_point
@@ -62,13 +62,13 @@ def profile_taus(aucs: Mapping[str, np.ndarray], points: int = PROFILE_POINTS) -
     return np.linspace(low - pad, high, points)
 
 
-def plot_profiles(doc: _Doc, root: Path, aucs: Mapping[str, np.ndarray],
+def plot_profiles(doc: Doc, root: Path, aucs: Mapping[str, np.ndarray],
                   prefix: str = "") -> dict:
     """The performance profiles of the arms' per-run AUCs (the share of runs and tasks whose AUC
     is above each threshold, with its pointwise 95% stratified bootstrap band where an arm has
     :data:`MIN_SEEDS` seeds) as one figure; return their numbers."""
     taus = profile_taus(aucs)
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     data = {"taus": taus}
     for name, auc in aucs.items():

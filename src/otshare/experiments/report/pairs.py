@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from otshare.experiments import aggregate as agg
-from otshare.experiments.report.common import N_BOOT, _diff
+from otshare.experiments.report.common import N_BOOT, diff_ci
 from otshare.experiments.report.verdicts import (
     MARGIN,
     MIN_SEEDS,
@@ -42,7 +42,7 @@ def cell(ci: agg.CI) -> str:
 def diff_or_point(a: np.ndarray, b: np.ndarray, enough: bool) -> agg.CI:
     """``mean(a) - mean(b)`` with its bootstrap CI, or with NaN bounds without enough seeds."""
     if enough:
-        return _diff(a, b)
+        return diff_ci(a, b)
     return agg.CI(float(a.mean() - b.mean()), math.nan, math.nan)
 
 

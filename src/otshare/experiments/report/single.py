@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from otshare.experiments.report.common import FIG_DIR, Run, _Doc, _f, _fmt
+from otshare.experiments.report.common import FIG_DIR, Doc, Run, fmt, to_float
 
 
-def single_run(doc: _Doc, root: Path, run: Run) -> None:
+def single_run(doc: Doc, root: Path, run: Run) -> None:
     doc.add(f"## Run {run.name}", "", f"tasks: {', '.join(run.tasks)}; sharing "
             f"{run.config.get('sharing')}; seed {run.seed}; finished: {run.finished}", "")
     if not run.metrics:
@@ -19,6 +19,7 @@ def single_run(doc: _Doc, root: Path, run: Run) -> None:
     doc.figure(path, root, "evaluation return per task")
     last = {r["task"]: r for r in run.metrics}
     doc.table(("task", "last step", "eval return", "success"),
-              [(t, r["total_step"], _fmt(_f(r["eval_return"])), _fmt(_f(r["eval_success"])))
+              [(t, r["total_step"], fmt(to_float(r["eval_return"])),
+                fmt(to_float(r["eval_success"])))
                for t, r in last.items()], "last evaluation")
 

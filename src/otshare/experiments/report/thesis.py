@@ -21,14 +21,14 @@ from otshare.experiments.comparison import OUTPUT_ONLY
 from otshare.experiments.report.common import (
     FIG_DIR,
     N_BOOT,
+    Doc,
     Run,
-    _curve,
-    _diff,
-    _Doc,
-    _fmt,
-    _per_run,
-    _plot_curves,
-    _plt,
+    curve_of,
+    diff_ci,
+    fmt,
+    per_run,
+    plot_curves,
+    pyplot,
 )
 from otshare.experiments.report.verdicts import (
     MARGIN,
@@ -40,19 +40,20 @@ from otshare.experiments.report.verdicts import (
     holds,
     within,
 )
+from otshare.experiments.thesis_setup import (
+    AGENT_COUNTS,
+    LEFT_RIGHT_TASKS,
+    THESIS_RULES,
+    corner_of,
+)
+from otshare.sharing import RULES
 
-CORNERS = ("TopLeft", "TopRight", "BottomRight")
-"""The corner rooms of Sec. 4.1.2 (thesis names; the rooms of
-:data:`otshare.experiments.reproduce.CORNER_TASKS`)."""
-THESIS_RULES = ("none", "full", "ot")
-"""The sharing rules the thesis's SAC experiments compare (Figs. 4.6, 4.8), in report order."""
-# Thesis Table 4.3, seeds 456, 579, 702, 825, 948.
+# Thesis Table 4.3, seeds THESIS_PPO_SEEDS (456, 579, 702, 825, 948).
 THESIS_TABLE_4_3: dict[str, tuple[float, ...]] = {
     "TopLeft": (0.967, 0.974, 0.964, 0.976, 0.964),
     "BottomRight": (0.957, 0.984, 0.008, 0.985, 0.930),
     "TopRight": (0.983, 0.962, 0.987, 0.955, 0.000),
 }
-THESIS_SEEDS = (456, 579, 702, 825, 948)
 
 METRICS_4_4 = ("WD", "SWD", "Sinkhorn 0.1", "Sinkhorn 1", "Sinkhorn 10")
 # Thesis Table 4.4 as we read it: the printed table lost its row-group labels; the group holding
@@ -101,9 +102,9 @@ def has_thesis_settings(run: Run, name: str) -> bool:
     algo = thesis["algo"]
     skip = set(BUDGET_KEYS) | set(_OUTPUT_KEYS) | {"tasks"}
     skip |= {k for k in LEARNERS if k != algo}  # the other learners' options
-    skip |= {"cds", "align"}  # the options of rules that are no thesis rule
-    if cfg.get("sharing") != "ot":
-        skip.add("ot")
+    # the options of every rule but the run's own (a thesis run's rule keeps its thesis options)
+    skip |= {e.options_field for e in RULES.values()
+             if e.options_field and e.name != cfg.get("sharing")}
     return all(cfg.get(k, v) == v for k, v in thesis.items() if k not in skip)
 
 
@@ -115,19 +116,19 @@ def experiment_of(run: Run) -> str:
     from otshare.experiments.presets import multicolor_task_labels
 
     tasks = run.tasks
-    alone = get_learner(run.config.get("algo", "sac")).kind == "rollout"  # Sec. 4.1.2: PPO
-    if alone and len(tasks) == 1 and _corner(tasks[0]):
+    alone = not get_learner(run.config.get("algo", "sac")).shares  # Sec. 4.1.2: PPO
+    if alone and len(tasks) == 1 and corner_of(tasks[0]):
         name = "ppo-corner"
-    elif tasks == ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"):
+    elif tasks == LEFT_RIGHT_TASKS:
         name = "left-right"
-    elif len(tasks) in (2, 4, 6) and tasks == multicolor_task_labels(len(tasks)):
+    elif len(tasks) in AGENT_COUNTS and tasks == multicolor_task_labels(len(tasks)):
         name = "multicolor"
     else:
         return "other"
     return name if has_thesis_settings(run, name) else "other"
 
 
-def _not_run(runs: list[Run]) -> str:
+def not_run(runs: list[Run]) -> str:
     """What a section without results says: "not run", or which runs have no results yet."""
     if not runs:
         return "not run"
@@ -135,15 +136,7 @@ def _not_run(runs: list[Run]) -> str:
             "evaluation (" + ", ".join(r.name for r in runs) + ")")
 
 
-def _corner(task: str) -> str | None:
-    for name in CORNERS:
-        if task == f"OTShare/EmptyRoom-{name}-v0":
-            return name
-    return None
-
-
-
-def section_toy(doc: _Doc, root: Path) -> None:
+def section_toy(doc: Doc, root: Path) -> None:
     doc.add("## Toy example (Sec. 4.1.1, Table 4.1)", "")
     path = root / "toy" / "table.json"
     if not path.is_file():
@@ -155,7 +148,7 @@ def section_toy(doc: _Doc, root: Path) -> None:
         for col, ours in r["ours"].items():
             thesis = r["thesis"][col]
             rel = r["relative_difference"][col]
-            out.append((r["pair"], col, _fmt(ours, 4), _fmt(thesis, 4),
+            out.append((r["pair"], col, fmt(ours, 4), fmt(thesis, 4),
                         "n/a" if rel is None else f"{100 * rel:+.2f}%",
                         "yes" if r["converged"][col] else "NO"))
     doc.table(("pair", "metric", "ours", "thesis", "rel. diff", "converged"), out,
@@ -170,23 +163,23 @@ def section_toy(doc: _Doc, root: Path) -> None:
     doc.data["toy"] = rows
 
 
-def _abbr(s: str) -> str:
+def abbreviation(s: str) -> str:
     return "".join(c for c in s if c.isupper())
 
 
 
-def section_left_right(doc: _Doc, root: Path, runs: list[Run]) -> None:
+def section_left_right(doc: Doc, root: Path, runs: list[Run]) -> None:
     doc.add("## Left and right rooms (Sec. 4.2.1, Figure 4.6)", "")
     groups = {s: [r for r in runs if r.config.get("sharing") == s and r.finished]
               for s in THESIS_RULES}
-    curves = {s: c for s in THESIS_RULES if (c := _curve(groups[s])) is not None}
+    curves = {s: c for s in THESIS_RULES if (c := curve_of(groups[s])) is not None}
     if not curves:
-        doc.add(_not_run(runs), "")
+        doc.add(not_run(runs), "")
         return
     total = float(next(r for g in groups.values() for r in g).config["total_steps"])
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
-    _plot_curves(ax, curves, doc.cap("Fig. 4.6: left/right rooms, mean and 95% CI"))
+    plot_curves(ax, curves, doc.cap("Fig. 4.6: left/right rooms, mean and 95% CI"))
     fig.tight_layout()
     path = root / FIG_DIR / "fig4_6_left_right.png"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -198,30 +191,30 @@ def section_left_right(doc: _Doc, root: Path, runs: list[Run]) -> None:
                f"stratified bootstrap CI), {int(total)} total environment steps")
     summary = []
     for s, c in curves.items():
-        final = _per_run(c, last_frac=1 / 3)
-        area = _per_run(c, total=total)
+        final = per_run(c, last_frac=1 / 3)
+        area = per_run(c, total=total)
         summary.append((s, len(c.runs), agg.bootstrap_ci(final, agg.mean, N_BOOT).format(),
                         agg.bootstrap_ci(area, agg.mean, N_BOOT).format()))
     doc.table(("setup", "seeds", "final (last third of evals)", "AUC (whole run)"), summary,
               "Figure 4.6 in numbers: mean eval return [95% CI]")
     if "none" in curves:
-        ci = agg.bootstrap_ci(_per_run(curves["none"], last_frac=1 / 3), agg.mean, N_BOOT)
+        ci = agg.bootstrap_ci(per_run(curves["none"], last_frac=1 / 3), agg.mean, N_BOOT)
         doc.claims.append(Claim(
             "4.2.1 / Fig. 4.6", "no sharing plateaus at 0.5 (half of the runs fail)", "0.5",
             f"final {ci.format()}", within(ci, 0.35, 0.65),
             "within [0.35, 0.65], final = mean of the last third of evaluations: "
             + VERDICT_TEXTS["within"]))
     if {"ot", "none", "full"} <= set(curves):
-        a = {s: _per_run(curves[s], total=total) for s in THESIS_RULES}
-        d1, d2 = _diff(a["ot"], a["none"]), _diff(a["ot"], a["full"])
+        a = {s: per_run(curves[s], total=total) for s in THESIS_RULES}
+        d1, d2 = diff_ci(a["ot"], a["none"]), diff_ci(a["ot"], a["full"])
         doc.claims.append(Claim(
             "4.2.1 / Fig. 4.6", "OT sharing performs better than both no sharing and full sharing",
             "higher curve", f"AUC ot-none {d1.format()}, ot-full {d2.format()}",
             combine([greater(d1), greater(d2)]),
             "both differences: " + VERDICT_TEXTS["greater"] + f" (margin {MARGIN})"))
         inst = {s: _instability(curves[s]) for s in THESIS_RULES}
-        d3 = _diff(inst["full"], inst["ot"])
-        d4 = _diff(inst["full"], inst["none"])
+        d3 = diff_ci(inst["full"], inst["ot"])
+        d4 = diff_ci(inst["full"], inst["none"])
         doc.claims.append(Claim(
             "4.2.1 / Fig. 4.6", "full sharing is unstable", "unstable curve",
             f"mean |change| between evaluations full-ot {d3.format()}, full-none {d4.format()}",
@@ -236,23 +229,23 @@ def _instability(curve: agg.Curve) -> np.ndarray:
     return np.abs(np.diff(v, axis=-1)).mean(-1)
 
 
-def section_multicolor(doc: _Doc, root: Path, runs: list[Run]) -> None:
+def section_multicolor(doc: Doc, root: Path, runs: list[Run]) -> None:
     doc.add("## Multi-colour rooms (Sec. 4.2.2, Figures 4.8 and 4.9)", "")
     ks = sorted({len(r.tasks) for r in runs if r.finished})
     if not ks:
-        doc.add(_not_run(runs), "")
+        doc.add(not_run(runs), "")
         return
     curves: dict[int, dict[str, agg.Curve]] = {}
     totals = {}
     for k in ks:
         group = [r for r in runs if len(r.tasks) == k and r.finished]
         totals[k] = float(group[0].config["total_steps"])
-        curves[k] = {s: c for s in THESIS_RULES if (c := _curve(
+        curves[k] = {s: c for s in THESIS_RULES if (c := curve_of(
             [r for r in group if r.config.get("sharing") == s])) is not None}
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(ks), figsize=(5 * len(ks), 3.8), squeeze=False)
     for ax, k in zip(axes[0], ks):
-        _plot_curves(ax, curves[k], f"{k} agents")
+        plot_curves(ax, curves[k], f"{k} agents")
     fig.suptitle(doc.cap("Fig. 4.8: multi-colour rooms, mean and 95% CI"), fontsize=10)
     fig.tight_layout()
     path = root / FIG_DIR / "fig4_8_multicolor.png"
@@ -265,8 +258,8 @@ def section_multicolor(doc: _Doc, root: Path, runs: list[Run]) -> None:
     rows, early_adv = [], {}
     for k in ks:
         for s, c in curves[k].items():
-            early = _per_run(c, until_frac=1 / 3, total=totals[k])
-            final = _per_run(c, last_frac=0.2)
+            early = per_run(c, until_frac=1 / 3, total=totals[k])
+            final = per_run(c, last_frac=0.2)
             rows.append((k, s, len(c.runs), agg.bootstrap_ci(early, agg.mean, N_BOOT).format(),
                          agg.bootstrap_ci(final, agg.mean, N_BOOT).format(),
                          agg.bootstrap_ci(final, agg.iqm, N_BOOT).format()))
@@ -276,13 +269,13 @@ def section_multicolor(doc: _Doc, root: Path, runs: list[Run]) -> None:
         c = curves[k]
         if "none" not in c:
             continue
-        none_early = _per_run(c["none"], until_frac=1 / 3, total=totals[k])
-        none_final = _per_run(c["none"], last_frac=0.2)
+        none_early = per_run(c["none"], until_frac=1 / 3, total=totals[k])
+        none_final = per_run(c["none"], last_frac=0.2)
         for s in ("ot", "full"):
             if s not in c:
                 continue
-            early = _per_run(c[s], until_frac=1 / 3, total=totals[k])
-            d = _diff(early, none_early)
+            early = per_run(c[s], until_frac=1 / 3, total=totals[k])
+            d = diff_ci(early, none_early)
             if s == "ot":
                 early_adv[k] = (early, none_early)
             doc.claims.append(Claim(
@@ -292,7 +285,7 @@ def section_multicolor(doc: _Doc, root: Path, runs: list[Run]) -> None:
                 f"AUC over the first third, {s}-none {d.format()}", greater(d),
                 VERDICT_TEXTS["greater"] + f" (margin {MARGIN})"))
         if "ot" in c:
-            d = _diff(_per_run(c["ot"], last_frac=0.2), none_final)
+            d = diff_ci(per_run(c["ot"], last_frac=0.2), none_final)
             doc.claims.append(Claim(
                 f"4.2.2 / Fig. 4.8 ({k} agents)",
                 "the gap diminishes and sharing and no sharing converge to the same performance",
@@ -315,7 +308,7 @@ def section_multicolor(doc: _Doc, root: Path, runs: list[Run]) -> None:
                                  and r.config.get("sharing") == "ot"])
 
 
-def section_fig_4_9(doc: _Doc, root: Path, runs: list[Run]) -> None:
+def section_fig_4_9(doc: Doc, root: Path, runs: list[Run]) -> None:
     doc.add("### Figure 4.9: OT distance over training (two agents, ot sharing)", "")
     rows = {}
     for r in runs:
@@ -329,7 +322,7 @@ def section_fig_4_9(doc: _Doc, root: Path, runs: list[Run]) -> None:
     if curve.steps.size < 3:
         doc.add("not enough points (fewer than 3 logged windows)", "")
         return
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.8))
     ax.plot(curve.steps, curve.mean, color="tab:blue", label=f"D_share (n={len(curve.runs)})")
     ax.fill_between(curve.steps, curve.low, curve.high, alpha=0.25, color="tab:blue")

@@ -14,23 +14,20 @@ from otshare.experiments import aggregate as agg
 from otshare.experiments.report.common import (
     FIG_DIR,
     N_BOOT,
+    Doc,
     Run,
-    _ci_str,
-    _Doc,
-    _f,
-    _fmt,
-    _plt,
+    ci_text,
+    fmt,
+    pyplot,
+    to_float,
 )
 from otshare.experiments.report.thesis import (
-    CORNERS,
     METRICS_4_4,
     PAIRS_4_4,
-    THESIS_SEEDS,
     THESIS_TABLE_4_3,
     THESIS_TABLE_4_4,
-    _abbr,
-    _corner,
-    _not_run,
+    abbreviation,
+    not_run,
 )
 from otshare.experiments.report.verdicts import (
     VERDICT_TEXTS,
@@ -41,6 +38,7 @@ from otshare.experiments.report.verdicts import (
     same_order,
     within,
 )
+from otshare.experiments.thesis_setup import CORNERS, THESIS_PPO_SEEDS, corner_of
 
 __all__ = ["section_ppo"]
 
@@ -76,27 +74,27 @@ def _distances(p: np.ndarray, q: np.ndarray, template, full: bool = True) -> dic
     return out
 
 
-def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
+def section_ppo(doc: Doc, root: Path, runs: list[Run]) -> None:
     doc.add("## PPO agents in the corner rooms (Sec. 4.1.2: Table 4.3, Figure 4.4, Table 4.4)", "")
-    by = {s: sorted((r for r in runs if _corner(r.tasks[0]) == s and r.finished),
+    by = {s: sorted((r for r in runs if corner_of(r.tasks[0]) == s and r.finished),
                     key=lambda r: r.seed) for s in CORNERS}
     if not any(by.values()):
-        doc.add(_not_run(runs), "")
+        doc.add(not_run(runs), "")
         return
     seeds = sorted({r.seed for rs in by.values() for r in rs})
     steps = sorted({int(r.config.get("total_steps", 0)) for rs in by.values() for r in rs})
     doc.add(f"PPO (thesis Table 4.2), one run per room and seed, {', '.join(map(str, steps))} "
             "environment steps, evaluated on 100 episodes (sampled actions).", "")
     # Table 4.3
-    ret = {s: {r.seed: _f(r.metrics[-1]["eval_return"]) for r in by[s] if r.metrics}
+    ret = {s: {r.seed: to_float(r.metrics[-1]["eval_return"]) for r in by[s] if r.metrics}
            for s in CORNERS}
     rows = []
     for s in CORNERS:
-        rows.append([f"{s} (ours)"] + [_fmt(ret[s].get(sd, math.nan)) for sd in seeds]
-                    + [_ci_str(list(ret[s].values()))])
+        rows.append([f"{s} (ours)"] + [fmt(ret[s].get(sd, math.nan)) for sd in seeds]
+                    + [ci_text(list(ret[s].values()))])
         rows.append([f"{s} (thesis)"] + [
-            _fmt(THESIS_TABLE_4_3[s][THESIS_SEEDS.index(sd)]) if sd in THESIS_SEEDS else "-"
-            for sd in seeds] + [_ci_str(THESIS_TABLE_4_3[s])])
+            fmt(THESIS_TABLE_4_3[s][THESIS_PPO_SEEDS.index(sd)]) if sd in THESIS_PPO_SEEDS else "-"
+            for sd in seeds] + [ci_text(THESIS_TABLE_4_3[s])])
     doc.table(["setting"] + [f"seed {sd}" for sd in seeds] + ["mean [95% CI]"], rows,
               "Table 4.3: average reward over the evaluation episodes per agent and seed "
               "(the thesis's mean column is over all five of its seeds)")
@@ -130,7 +128,7 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
             if p.is_file():
                 vis[s].append((r.seed, _visitation(p)))
     if any(vis.values()):
-        plt = _plt()
+        plt = pyplot()
         from otshare.envs.visitation import draw_heatmap
 
         ncol = max(len(v) for v in vis.values()) + 1
@@ -173,8 +171,8 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
         cells = []
         for i, m in enumerate(METRICS_4_4):
             v, conv = table[(a, b)][m]
-            t = "-" if th is None else _fmt(th[i])
-            cells.append(f"{_fmt(v)}{'' if conv else ' (not converged)'} / {t}")
+            t = "-" if th is None else fmt(th[i])
+            cells.append(f"{fmt(v)}{'' if conv else ' (not converged)'} / {t}")
         rows.append([f"{a} - {b}"] + cells)
     doc.table(["pair"] + [f"{m} ours / thesis" for m in METRICS_4_4], rows,
               "Table 4.4: OT distances between the seed-averaged state distributions, on cell "
@@ -201,18 +199,18 @@ def section_ppo(doc: _Doc, root: Path, runs: list[Run]) -> None:
                           key=lambda p: -(THESIS_TABLE_4_4.get(p) or THESIS_TABLE_4_4[p[::-1]])[0])
     our_order = sorted(thesis_order, key=lambda p: -table[p]["WD"][0])
 
-    def fmt(order):
-        return " > ".join(f"{_abbr(a)}-{_abbr(b)}" for a, b in order)
+    def order_text(order):
+        return " > ".join(f"{abbreviation(a)}-{abbreviation(b)}" for a, b in order)
 
     doc.claims.append(Claim(
         "4.1.2 / Table 4.4", "ordering of the WD between the settings",
-        fmt(thesis_order), fmt(our_order), same_order(our_order, thesis_order), VERDICT_TEXTS["order"]))
+        order_text(thesis_order), order_text(our_order), same_order(our_order, thesis_order), VERDICT_TEXTS["order"]))
     self_ok = all(table[(s, s)]["Sinkhorn 0.1"][0] < table[(s, s)]["Sinkhorn 1"][0]
                   < table[(s, s)]["Sinkhorn 10"][0] for s in CORNERS)
     doc.claims.append(Claim(
         "4.1.2 / Table 4.4", "Sinkhorn self-distance grows with lambda (no coincidence axiom)",
         "TR-TR 0 / 1.175 / 6.233, BR-BR 0 / 1.265 / 6.703",
-        ", ".join(f"{_abbr(s)}: " + " / ".join(_fmt(table[(s, s)][f'Sinkhorn {g}'][0])
+        ", ".join(f"{abbreviation(s)}: " + " / ".join(fmt(table[(s, s)][f'Sinkhorn {g}'][0])
                                                for g in ('0.1', '1', '10')) for s in CORNERS),
         holds(self_ok), VERDICT_TEXTS["order"]))
     finite = all(math.isfinite(table[p]["Sinkhorn 0.1"][0]) for p in PAIRS_4_4)

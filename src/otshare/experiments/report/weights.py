@@ -11,13 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from otshare.experiments.report.common import FIG_DIR, Run, _Doc, _f, _plt
+from otshare.experiments.report.common import FIG_DIR, Doc, Run, pyplot, to_float
+from otshare.sharing import CONSTANT_WEIGHT_RULES
 from otshare.train.progress import short_task
 
 __all__ = ["CONSTANT_WEIGHT_RULES", "group_matrix", "nanmean", "has_groups", "plot_weights",
            "rank_correlation", "weight_matrix", "weight_series"]
 
-CONSTANT_WEIGHT_RULES = ("none", "full")
 TICK_PT = 8
 """Font size of the weights figure's tick labels and legend (readable at the figure's size)."""
 LABEL_CHARS = 28
@@ -48,7 +48,7 @@ def weight_matrix(run: Run, tasks: Sequence[str]) -> np.ndarray:
     count = np.zeros_like(total)
     for row in run.sharing:
         i, j = index.get(row.get("task")), index.get(row.get("other"))
-        w, n = _f(row.get("share_weight")), _f(row.get("updates"))
+        w, n = to_float(row.get("share_weight")), to_float(row.get("updates"))
         if i is None or j is None or math.isnan(w) or math.isnan(n):
             continue
         total[i, j] += w * n
@@ -60,13 +60,13 @@ def weight_matrix(run: Run, tasks: Sequence[str]) -> np.ndarray:
 def weight_series(run: Run, tasks: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
     """Steps (k,) and weights (k, n, n) per logging window (NaN where a pair was not drawn)."""
     index = {t: i for i, t in enumerate(tasks)}
-    steps = sorted({_f(r.get("total_step")) for r in run.sharing})
+    steps = sorted({to_float(r.get("total_step")) for r in run.sharing})
     pos = {s: k for k, s in enumerate(steps)}
     out = np.full((len(steps), len(tasks), len(tasks)), np.nan)
     for row in run.sharing:
         i, j = index.get(row.get("task")), index.get(row.get("other"))
         if i is not None and j is not None:
-            out[pos[_f(row.get("total_step"))], i, j] = _f(row.get("share_weight"))
+            out[pos[to_float(row.get("total_step"))], i, j] = to_float(row.get("share_weight"))
     return np.asarray(steps), out
 
 
@@ -105,7 +105,7 @@ def has_groups(group_ids: Sequence[int]) -> bool:
 
 
 # --------------------------------------------------------------------------- the figure
-def plot_weights(doc: _Doc, root: Path, arms: dict, tasks: Sequence[str],
+def plot_weights(doc: Doc, root: Path, arms: dict, tasks: Sequence[str],
                  group_ids: Sequence[int], prefix: str = "") -> dict:
     """The weights figure of the weighting arms (``arms``: name -> ArmResults): each arm's mean
     task x task matrix (heatmap) and its weights over training; returns per arm the matrix and
@@ -114,7 +114,7 @@ def plot_weights(doc: _Doc, root: Path, arms: dict, tasks: Sequence[str],
     out = {}
     if not weighted or len(tasks) < 2:  # one task: no pair of tasks, nothing was shared
         return out
-    plt = _plt()
+    plt = pyplot()
     n = len(tasks)
     labels = [f"{i}: {_abbreviate(short_task(t, True))}" for i, t in enumerate(tasks)]
     grouped = has_groups(group_ids)
