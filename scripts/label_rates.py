@@ -15,7 +15,6 @@ Only runs with ``--share-reward relabel`` store the records relabelling reads.
 from __future__ import annotations
 
 import argparse
-import pickle
 import sys
 from pathlib import Path
 
@@ -26,14 +25,15 @@ def label_rates(run_dir: Path) -> np.ndarray:
     """(n, n, 2): ``[i, j]`` = (source, relabel) rewarded fraction of task j's buffer for receiver i."""
     from otshare.config import load_config
     from otshare.sharing.labels import label_shared, relabel_spec
+    from otshare.train.checkpoint import read_buffers
+    from otshare.train.run_dir import RunPaths
     from otshare.train.tasks import make_task_env
 
     config = load_config(run_dir / "config.json")
     if config.share_reward != "relabel":
         raise ValueError(f"{run_dir} is a --share-reward {config.share_reward} run; its buffers "
                          "hold no relabel records (give a relabel run)")
-    with (run_dir / "checkpoint.pkl").open("rb") as fh:
-        buffers = pickle.load(fh)["buffers"]
+    buffers = read_buffers(RunPaths(run_dir).checkpoint)
     envs = [make_task_env(s) for s in config.task_specs]
     relabel = relabel_spec(envs, list(config.tasks), [e.reset(seed=0)[1] for e in envs])
     n, size = len(envs), int(buffers.size)  # the tasks' buffers fill in step
@@ -50,7 +50,7 @@ def label_rates(run_dir: Path) -> np.ndarray:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("runs", nargs="+", type=Path, help="run folders (with checkpoint.pkl)")
+    p.add_argument("runs", nargs="+", type=Path, help="run folders (with checkpoint.msgpack)")
     args = p.parse_args()
     for run in args.runs:
         try:

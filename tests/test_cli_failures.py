@@ -120,9 +120,9 @@ def test_evaluate_on_a_damaged_checkpoint_is_one_line(tmp_path, otshare):
     proc = otshare("train", "--preset", "tiny", "--total-steps", "300", "--out", str(run),
                    "--quiet")
     assert proc.returncode == 0, proc.stderr
-    data = (run / "checkpoint.pkl").read_bytes()
-    (run / "checkpoint.pkl").write_bytes(data[:100])
-    one_line(otshare("evaluate", str(run)), f"{run / 'checkpoint.pkl'} is damaged")
+    data = (run / "checkpoint.msgpack").read_bytes()
+    (run / "checkpoint.msgpack").write_bytes(data[:100])
+    one_line(otshare("evaluate", str(run)), f"{run / 'checkpoint.msgpack'} is damaged")
 
 
 # --------------------------------------------------------------------------- bugs and --debug

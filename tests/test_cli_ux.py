@@ -147,11 +147,12 @@ def test_resume_on_a_damaged_checkpoint_or_config(finished_run, tmp_path, otshar
     (run / "done.json").unlink()  # the run's end not reached
     lines = (run / "metrics.csv").read_text().splitlines()
     (run / "metrics.csv").write_text("\n".join(lines[:3]) + "\n")  # unfinished
-    data = (run / "checkpoint.pkl").read_bytes()
-    (run / "checkpoint.pkl").write_bytes(data[: len(data) // 2])
+    data = (run / "checkpoint.msgpack").read_bytes()
+    (run / "checkpoint.msgpack").write_bytes(data[: len(data) // 2])
     proc = otshare("train", "--resume", str(run))
-    one_line_error(proc, f"{run / 'checkpoint.pkl'} is damaged")
-    assert "metrics.csv keeps every row" in proc.stderr and "delete checkpoint.pkl" in proc.stderr
+    one_line_error(proc, f"{run / 'checkpoint.msgpack'} is damaged")
+    assert "metrics.csv keeps every row" in proc.stderr
+    assert "delete checkpoint.msgpack" in proc.stderr
     (run / "config.json").write_text("{broken")
     one_line_error(otshare("train", "--resume", str(run)), f"{run / 'config.json'} is damaged")
 
@@ -164,7 +165,7 @@ def test_ctrl_c_names_the_resume_command(tmp_path, otshare):
     proc = otshare.popen(*TINY, "--total-steps", "40000", "--out", str(out), "--quiet",
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 240
-    while time.time() < deadline and not (out / "checkpoint.pkl").exists():
+    while time.time() < deadline and not (out / "checkpoint.msgpack").exists():
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)

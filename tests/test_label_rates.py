@@ -2,7 +2,6 @@
 
 import dataclasses
 import importlib.util
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +9,9 @@ import pytest
 from minigrid.core.constants import COLOR_TO_IDX
 
 from otshare.experiments.presets import get_preset
+from otshare.train.checkpoint import read_buffers
 from otshare.train.loop import train
+from otshare.train.run_dir import RunPaths
 
 pytestmark = pytest.mark.slow  # each test trains a run of its own
 
@@ -35,8 +36,7 @@ def test_label_rates_of_a_relabel_run(tmp_path):
     assert rates[0, 0, 0] > 0 or rates[1, 1, 0] > 0  # random walks in a 7x7 room reach goals
     # across tasks, from the stored records by hand (agent_pos 2, step_count, goal_color,
     # moved): the red receiver is rewarded where the green task's agent moved onto red
-    with (tmp_path / "run" / "checkpoint.pkl").open("rb") as fh:
-        buffers = pickle.load(fh)["buffers"]
+    buffers = read_buffers(RunPaths(tmp_path / "run").checkpoint)
     info = buffers.data.info[1, :int(buffers.size)]
     onto_red = (info[:, 3] == COLOR_TO_IDX["red"]) & (info[:, 4] != 0)
     assert rates[0, 1, 1] == np.mean(onto_red)

@@ -1,13 +1,14 @@
 """scripts/ot_screen.py: OT-weight candidates scored on the replay buffers of finished runs, on
 hand-built buffers where the families are known."""
 
+import dataclasses
 import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 
-from otshare.train import run_dir
+from otshare.train import checkpoint, run_dir
 from otshare.train.buffer import ReplayBuffers, Transitions
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -26,10 +27,17 @@ def _buffers(obs: np.ndarray, reward: np.ndarray, terminated: np.ndarray) -> Rep
     return ReplayBuffers(data, ROWS, 0)
 
 
+@dataclasses.dataclass
+class _Saved:
+    """The one field of a run state the screen reads."""
+
+    buffers: ReplayBuffers
+
+
 def _write(root: Path, buffers: ReplayBuffers) -> Path:
     paths = run_dir.RunPaths(root)
     root.mkdir(parents=True)
-    run_dir.save_checkpoint(paths, {"buffers": buffers, "envs": None})
+    checkpoint.save_state(paths.checkpoint, _Saved(buffers))
     n = buffers.data.obs.shape[0]
     (root / "config.json").write_text(json.dumps({"tasks": [f"t{i}" for i in range(n)],
                                                   "groups": ["0+1", "2+3"]}))
@@ -103,4 +111,4 @@ def test_main_writes_the_table_and_refuses_an_unfinished_run(tmp_path, capsys):
     assert combined["per_run"] == 2 * summary["sliced"]["per_run"]
     (tmp_path / "empty").mkdir()
     assert ot_screen.main([str(tmp_path / "empty"), "--out", str(out)]) == 2
-    assert "no checkpoint.pkl" in capsys.readouterr().err
+    assert "no checkpoint.msgpack" in capsys.readouterr().err

@@ -95,7 +95,7 @@ class Train:
 
     config: Annotated[TrainConfig, tyro.conf.arg(name="")]
     out: Optional[Path] = None
-    """Run directory to create (config.json, manifest.json, metrics.csv, sharing.csv, checkpoint.pkl)."""
+    """Run directory to create (config.json, manifest.json, metrics.csv, sharing.csv, checkpoint.msgpack)."""
     preset: Optional[str] = None
     """Named preset giving the defaults: corner-ppo, left-right, multicolor-2, multicolor-4, multicolor-6, tiny."""
     learner: Optional[str] = None
@@ -104,6 +104,8 @@ class Train:
     """A config.json (e.g. an earlier run's) giving the defaults; flags override it."""
     resume: Optional[Path] = None
     """Continue the run in this directory from its last checkpoint (no other flags)."""
+    allow_pickle: bool = False
+    """With --resume: read the pickled checkpoint.pkl of a folder an earlier otshare wrote. Loading a pickle runs whatever code it holds: only for a folder you trust."""
     save_config: Optional[Path] = None
     """Write the resolved config to this JSON file and exit without training."""
     quiet: bool = False
@@ -124,6 +126,9 @@ def run_train(args: Train, default: TrainConfig) -> None:
     from otshare.train import resume, train
     from otshare.train.run_dir import run_status
 
+    if args.allow_pickle and args.resume is None:
+        raise UserError("--allow-pickle reads the pickled checkpoint of a run to --resume; "
+                        "give it with --resume")
     if args.resume is not None:
         if args.config != default or args.out or args.preset or args.config_file or args.learner:
             raise UserError("--resume continues a run with its saved config: drop the other flags")
@@ -133,7 +138,7 @@ def run_train(args: Train, default: TrainConfig) -> None:
                   f"nothing to do. Its results: otshare report {args.resume}")
             return
         _INTERRUPTED_HINT[:] = [f"continue with: otshare train --resume {args.resume}"]
-        out = resume(args.resume, progress=not args.quiet)
+        out = resume(args.resume, progress=not args.quiet, allow_pickle=args.allow_pickle)
         if not args.quiet:
             print(f"run finished: {out}")
         return
@@ -213,13 +218,16 @@ class Evaluate:
     """Seed of the sampled actions."""
     json: bool = False
     """Print the scores as JSON."""
+    allow_pickle: bool = False
+    """Read the pickled files (checkpoint.pkl, learner_task<i>.pkl) of a folder an earlier otshare wrote. Loading a pickle runs whatever code it holds: only for a folder you trust."""
 
 
 def run_evaluate(args: Evaluate) -> None:
     from otshare.train.playback import evaluate_run
     from otshare.train.progress import short_task
 
-    scores = evaluate_run(args.run, args.task, args.episodes, args.greedy, args.render, args.seed)
+    scores = evaluate_run(args.run, args.task, args.episodes, args.greedy, args.render, args.seed,
+                          allow_pickle=args.allow_pickle)
     if args.json:
         print(json_module.dumps([{**dataclasses.asdict(s), "gif": s.gif and str(s.gif)}
                                  for s in scores], indent=2))

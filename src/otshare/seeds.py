@@ -13,9 +13,9 @@ training env of task   ``1000 * seed + i`` (its first reset and its action space
 evaluation episode     ``10**6 * (seed + 1) + 1000 * i + e`` (fresh evaluation envs, every time)
 ``e`` of task ``i``
 evaluation actions     ``jax.random.PRNGKey(seed + 7919)`` at every evaluation
-a restarted env        ``1000 * seed + i + 7 * agent_step`` (resume of a run whose envs could not
-                       be pickled: the envs are made anew and reset with this), plus
-                       ``10**12 * e`` for env ``e`` of the task
+a restarted env        ``1000 * seed + i + 7 * agent_step`` (resume of a run whose envs do not
+                       replay to their checkpointed state: the envs are made anew and reset
+                       with this), plus ``10**12 * e`` for env ``e`` of the task
 =====================  ==========================================================================
 
 Task indices stay below 1000 and evaluation episodes below 1000, so the streams do not overlap.
@@ -65,5 +65,6 @@ def eval_key_seed(seed: int) -> int:
 
 
 def restart_seed(seed: int, task: int, agent_step: int, env: int = 0) -> int:
-    """The reset seed of training env ``env`` of a task, made anew on resume at ``agent_step``."""
+    """The reset seed of training env ``env`` of a task, made anew on resume at ``agent_step``
+    when the checkpoint's envs do not replay (:func:`otshare.train.checkpoint.replay_envs`)."""
     return env_seed(seed, task, env) + RESTART_STRIDE * agent_step

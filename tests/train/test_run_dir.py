@@ -2,7 +2,6 @@
 no half-written checkpoint, buffers checked against the machine's memory."""
 
 import dataclasses
-import pickle
 
 import numpy as np
 import pytest
@@ -58,19 +57,18 @@ def test_mark_finished_keeps_the_first_time_and_adds_fields(tmp_path):
 
 def test_a_failed_checkpoint_write_leaves_the_old_one_and_no_temporary_file(tmp_path,
                                                                           monkeypatch):
-    path = tmp_path / "checkpoint.pkl"
-    run_dir.save_pickle(path, {"step": 1})
+    path = RunPaths(tmp_path).checkpoint
+    run_dir.write_atomic(path, b"step 1")
 
-    def full_disk(obj, fh, protocol):
-        fh.write(b"partial")
+    def full_disk(fd):  # the bytes went to the temporary file; making them durable fails
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(pickle, "dump", full_disk)
+    monkeypatch.setattr(run_dir.os, "fsync", full_disk)
     with pytest.raises(OSError, match="No space left"):
-        run_dir.save_pickle(path, {"step": 2})
+        run_dir.write_atomic(path, b"step 2")
     monkeypatch.undo()
     assert not path.with_suffix(".tmp").exists()
-    assert pickle.loads(path.read_bytes()) == {"step": 1}
+    assert path.read_bytes() == b"step 1"
 
 
 def test_buffer_bytes_counts_every_field():

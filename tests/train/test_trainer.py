@@ -30,7 +30,8 @@ def tiny_run(tmp_path_factory):
 
 @pytest.mark.slow
 def test_run_directory_holds_config_manifest_metrics_checkpoint(tiny_run, rows):
-    for name in ("config.json", "manifest.json", "metrics.csv", "sharing.csv", "checkpoint.pkl"):
+    for name in ("config.json", "manifest.json", "metrics.csv", "sharing.csv",
+                 "checkpoint.msgpack"):
         assert (tiny_run / name).is_file(), name
     manifest = json.loads((tiny_run / "manifest.json").read_text())
     assert manifest["seed"] == 0 and manifest["versions"]["jax"]

@@ -15,8 +15,9 @@ Environment steps are round-robin, so an n-task run of ``total_steps`` gives eac
 ``total_steps // n``. A run killed at any moment resumes from its last checkpoint: the record
 files are rewritten from the rows in it, which include every row written before the kill, and
 training continues from the exact state: learners, optimiser moments, buffers, the NumPy and JAX
-random states, and the environments themselves (pickled), so a resumed run produces the same
-rows as an uninterrupted one. A run ends with its figure and then ``done.json``
+random states, and the environments, brought back by replaying what each recorded
+(:mod:`otshare.train.checkpoint`; no pickle), so a resumed run produces the same rows as an
+uninterrupted one. A run ends with its figure and then ``done.json``
 (:func:`finish`); a run killed between its last checkpoint and that end is finished by
 ``resume``. The files are :mod:`otshare.train.run_dir`'s.
 """
@@ -222,9 +223,12 @@ def train(config: TrainConfig, out: Path, progress: bool = True,
     return paths.root
 
 
-def resume(run_dir_: Path, progress: bool = True, on_eval: Callback | None = None) -> Path:
+def resume(run_dir_: Path, progress: bool = True, on_eval: Callback | None = None,
+           allow_pickle: bool = False) -> Path:
     """Continue the run in ``run_dir_`` from its last checkpoint (or from the start if it has
-    none); a run that reached its last step but was killed before its end is finished."""
+    none); a run that reached its last step but was killed before its end is finished. The
+    pickled checkpoint of a folder written by an earlier otshare is read only with
+    ``allow_pickle`` (loading a pickle runs whatever code it holds)."""
     started = time.perf_counter()
     check_platform()
     paths = RunPaths(Path(run_dir_))
@@ -233,12 +237,13 @@ def resume(run_dir_: Path, progress: bool = True, on_eval: Callback | None = Non
     state = relabel = None
     if learner_of(config).kind == "replay":
         relabel = relabel_of(config)
-        if not paths.checkpoint.exists():  # killed before the first evaluation: nothing to keep
+        if not (paths.checkpoint.exists() or paths.pickled_checkpoint.exists()):
+            # killed before the first evaluation: nothing to keep
             state, labels = init_state(config, relabel)
             for p in (paths.metrics, paths.sharing):
                 p.unlink(missing_ok=True)
         else:
-            state = load_state(paths, config)
+            state = load_state(paths, config, relabel, allow_pickle)
             run_dir.write_rows(paths.metrics, state.rows, "w")
             run_dir.write_rows(paths.sharing, state.share_rows, "w")
     _run(config, paths, state, labels, progress, on_eval, relabel, started)

@@ -3,7 +3,8 @@
 For every task of the run: collect ``num_steps`` transitions with the current policy on the host
 (gymnasium env, one jitted ``act_step`` per env step), update on the rollout (jitted ``update``),
 repeat until the task's budget; then save the task's learner state
-(:meth:`otshare.train.run_dir.RunPaths.learner_state`), evaluate it
+(:meth:`otshare.train.run_dir.RunPaths.learner_state`, with no pickle:
+:func:`otshare.train.checkpoint.save_tree`), evaluate it
 (:func:`otshare.train.evaluation.evaluate_task`) and append its one ``metrics.csv`` row
 (:data:`otshare.train.run_dir.ROLLOUT_COLUMNS`). A resumed run skips the tasks whose row is
 written. The learner's module provides ``init``, ``act``, ``act_step``, ``Rollout``, ``update``.
@@ -23,7 +24,7 @@ from otshare.agents.networks import spec_from_env
 from otshare.agents.registry import learner_of
 from otshare.errors import UserError
 from otshare.seeds import env_seed
-from otshare.train import run_dir
+from otshare.train import checkpoint, run_dir
 from otshare.train.evaluation import evaluate_task
 from otshare.train.tasks import make_task_env
 
@@ -149,7 +150,7 @@ def run_rollout(config, paths: run_dir.RunPaths, labels: list[str], progress: bo
         state, history = train_task(module, env, hp, seed=env_seed(config.seed, i),
                                     total_steps=config.agent_steps)
         env.close()
-        run_dir.save_pickle(paths.learner_state(i), jax.device_get(state))
+        checkpoint.save_tree(paths.learner_state(i), state)
         ret, succ = evaluate_task(module.act, state, config, i)
         row = {
             "task": labels[i], "task_index": i, "agent_step": config.agent_steps,

@@ -62,10 +62,13 @@ def write_gif(frames: list[np.ndarray], path: Path, fps: int = 6) -> Path:
 
 
 def evaluate_run(run: Path, task: str | None = None, episodes: int = 10, greedy: bool = False,
-                 render: Path | None = None, seed: int = 0) -> list[TaskScore]:
+                 render: Path | None = None, seed: int = 0,
+                 allow_pickle: bool = False) -> list[TaskScore]:
     """Play ``episodes`` episodes of each task (or of ``task``: its index or name) with the run's
     trained agents; with ``render``, the first episode of each task is written as
-    ``render/task<i>.gif``. ``ValueError`` / ``FileNotFoundError`` naming what is missing."""
+    ``render/task<i>.gif``. ``ValueError`` / ``FileNotFoundError`` naming what is missing. The
+    pickled files of a folder written by an earlier otshare are read only with
+    ``allow_pickle`` (:func:`otshare.train.policy.load_learner_state`)."""
     from otshare.envs import make_env
     from otshare.train.platform import check_platform
     from otshare.train.policy import load_policy
@@ -80,7 +83,7 @@ def evaluate_run(run: Path, task: str | None = None, episodes: int = 10, greedy:
     scores = []
     for i in _task_indices(config.tasks, task):
         spec = config.task_specs[i]
-        policy = load_policy(paths.root, i, greedy=greedy, seed=seed)
+        policy = load_policy(paths.root, i, greedy=greedy, seed=seed, allow_pickle=allow_pickle)
         kwargs = dict(spec.kwargs)
         env = make_env(spec.env_id, **({"render_mode": "rgb_array"} | kwargs if render else kwargs))
         frames: list = []

@@ -11,12 +11,17 @@ Layout of a run folder::
     metrics.csv          one row per task per evaluation (METRICS_COLUMNS, then the learner's
                          metric names, then TIMING_COLUMNS)
     sharing.csv          one row per (receiver, other task) pair per evaluation (SHARE_COLUMNS)
-    checkpoint.pkl       the whole run state at the last evaluation (replay learners)
-    learner_task<i>.pkl  the trained state of task i (rollout learners; ppo_task<i>.pkl before)
+    checkpoint.msgpack   the whole run state at the last evaluation (replay learners), with no
+                         pickle: arrays and plain values (:mod:`otshare.train.checkpoint`)
+    learner_task<i>.msgpack  the trained state of task i (rollout learners)
     learning_curve.png   the figure, written when the run ends
     tensorboard/         TensorBoard events (--tensorboard)
     done.json            written last: the run is finished (see :func:`is_finished`)
     log.txt              stdout and stderr of a run started by the sweep runner
+
+Folders written before checkpoints were pickle-free hold ``checkpoint.pkl`` and
+``learner_task<i>.pkl`` (``ppo_task<i>.pkl`` before 0.2) instead; they are read only when the
+caller allows pickles (:func:`load_pickle`), since loading a pickle runs whatever code it holds.
 
 A run is *finished* when ``done.json`` exists, and only then. The trainer writes it as the last
 step of a run, after the figure, so a run killed after its last checkpoint but before its end
@@ -30,20 +35,21 @@ import csv
 import dataclasses
 import json
 import os
-import pickle
+import pickle  # only to read the pickled files of older folders, when allowed
 import time
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from otshare.errors import UserError
 
-__all__ = ["CHECKPOINT_VERSION", "METRICS_COLUMNS", "ROLLOUT_COLUMNS", "SHARE_COLUMNS",
-           "TIMING_COLUMNS", "DamagedFile", "RunPaths", "is_finished", "load_checkpoint",
-           "load_pickle", "mark_finished",
-           "read_done", "read_rows", "read_run_config", "RunStatus", "run_status", "save_checkpoint", "save_pickle",
-           "write_rows"]
+__all__ = ["METRICS_COLUMNS", "PICKLED_VERSION", "ROLLOUT_COLUMNS", "SHARE_COLUMNS",
+           "TIMING_COLUMNS", "DamagedFile", "RunPaths", "RunStatus", "is_finished", "load_pickle",
+           "load_pickled_checkpoint", "mark_finished", "read_done", "read_rows",
+           "read_run_config", "run_status", "write_atomic", "write_rows"]
 
-CHECKPOINT_VERSION = 3  # 2: buffers hold each step's relabel info; 3: the window's PairSums
+PICKLED_VERSION = 3
+"""The version of the last pickled checkpoints (``checkpoint.pkl``), the only one
+:func:`load_pickled_checkpoint` reads."""
 
 METRICS_COLUMNS: tuple[str, ...] = (
     "task", "task_index", "agent_step", "total_step", "eval_return", "eval_success",
@@ -90,6 +96,12 @@ class RunPaths:
 
     @property
     def checkpoint(self) -> Path:
+        """The run state at the last evaluation (replay learners; no pickle)."""
+        return self.root / "checkpoint.msgpack"
+
+    @property
+    def pickled_checkpoint(self) -> Path:
+        """The checkpoint of a folder written before checkpoints were pickle-free."""
         return self.root / "checkpoint.pkl"
 
     @property
@@ -114,13 +126,19 @@ class RunPaths:
 
     def learner_state(self, task_index: int) -> Path:
         """The trained state of one task of a rollout learner's run (each task alone)."""
+        return self.root / f"learner_task{task_index}.msgpack"
+
+    def pickled_learner_state(self, task_index: int) -> Path:
+        """:meth:`learner_state` in a folder written before it was pickle-free
+        (``ppo_task<i>.pkl`` before 0.2)."""
         new = self.root / f"learner_task{task_index}.pkl"
         old = self.root / f"ppo_task{task_index}.pkl"  # the name before 0.2
         return old if old.is_file() and not new.is_file() else new
 
     def started(self) -> bool:
         """Whether a run was started here (its config and a checkpoint or metrics)."""
-        return self.config.is_file() and (self.checkpoint.exists() or self.metrics.exists())
+        return self.config.is_file() and (self.checkpoint.exists() or self.metrics.exists()
+                                          or self.pickled_checkpoint.exists())
 
 
 # --------------------------------------------------------------------------- record files
@@ -219,13 +237,13 @@ def mark_finished(paths: RunPaths, **fields: Any) -> None:
 
 
 # --------------------------------------------------------------------------- checkpoint
-def save_pickle(path: Path, obj: Any) -> None:
-    """Pickle ``obj`` to ``path`` atomically (temporary file, fsync, rename); the previous file
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename); the previous file
     stays whole if writing fails, and the temporary file is removed."""
     tmp = path.with_suffix(".tmp")
     try:
         with tmp.open("wb") as fh:
-            pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -234,27 +252,20 @@ def save_pickle(path: Path, obj: Any) -> None:
         raise
 
 
-def save_checkpoint(paths: RunPaths, payload: dict) -> None:
-    """Write the run state ``payload`` (plain, host-side values) as the run's checkpoint.
-
-    Environments that cannot be pickled (a user's task) are stored as None: resume then makes
-    them anew (docs/train.md)."""
-    payload = dict(payload, version=CHECKPOINT_VERSION)
-    try:
-        pickle.dumps(payload["envs"], protocol=pickle.HIGHEST_PROTOCOL)
-    except (TypeError, pickle.PicklingError, AttributeError):
-        payload["envs"] = None
-    save_pickle(paths.checkpoint, payload)
-
-
 class DamagedFile(UserError):
-    """A run folder's pickled file that cannot be read back (truncated, overwritten, or written
-    by other code); its message says what to do."""
+    """A run folder's checkpoint or learner file that cannot be read back (truncated,
+    overwritten, or written by other code); its message says what to do."""
 
 
-def load_pickle(path: Path, what_to_do: str) -> Any:
-    """The object pickled at ``path``; :class:`DamagedFile` naming the file, the error and
+def load_pickle(path: Path, what_to_do: str, allow_pickle: bool) -> Any:
+    """The object pickled at ``path`` (a file of a folder written before checkpoints were
+    pickle-free), read only if ``allow_pickle``: otherwise :class:`~otshare.errors.UserError`
+    saying why and how to allow it. :class:`DamagedFile` naming the file, the error and
     ``what_to_do`` if it cannot be read back."""
+    if not allow_pickle:
+        raise UserError(f"{path} is a pickle (written by an earlier otshare); loading a pickle "
+                        "runs whatever code it holds, so it is not read by default: if this "
+                        "folder is trusted, --allow-pickle reads it (allow_pickle=True)")
     try:
         with Path(path).open("rb") as fh:
             return pickle.load(fh)
@@ -264,15 +275,18 @@ def load_pickle(path: Path, what_to_do: str) -> Any:
                           f"{what_to_do}") from None
 
 
-def load_checkpoint(paths: RunPaths) -> dict:
-    """The payload :func:`save_checkpoint` wrote; ``ValueError`` saying what to do if it is
-    damaged or from another version."""
+def load_pickled_checkpoint(paths: RunPaths, allow_pickle: bool) -> dict:
+    """The payload (a dict of the run state's fields) of a folder's ``checkpoint.pkl``, read
+    with :func:`load_pickle`; ``UserError`` saying what to do if it is damaged or from another
+    version."""
     payload = load_pickle(
-        paths.checkpoint,
-        "metrics.csv keeps every row written so far. To go on, delete checkpoint.pkl and run "
-        f"--resume again (it restarts {paths.root} from the start and rewrites metrics.csv), or "
-        "keep this folder and train into another --out")
-    if not isinstance(payload, dict) or payload.pop("version", None) != CHECKPOINT_VERSION:
-        raise UserError(f"{paths.checkpoint} was written by another otshare version; train "
-                         "into another --out (or delete checkpoint.pkl to restart this run)")
+        paths.pickled_checkpoint,
+        "metrics.csv keeps every row written so far. To go on, delete "
+        f"{paths.pickled_checkpoint.name} and run --resume again (it restarts {paths.root} from "
+        "the start and rewrites metrics.csv), or keep this folder and train into another --out",
+        allow_pickle)
+    if not isinstance(payload, dict) or payload.pop("version", None) != PICKLED_VERSION:
+        raise UserError(f"{paths.pickled_checkpoint} was written by another otshare version; "
+                        f"train into another --out (or delete {paths.pickled_checkpoint.name} to "
+                        "restart this run)")
     return payload

@@ -4,6 +4,7 @@ written to and read from the run folder's checkpoint."""
 from __future__ import annotations
 
 import dataclasses
+import sys
 from typing import Any
 
 import jax
@@ -15,7 +16,7 @@ from otshare.agents.registry import learner_of, restore_states
 from otshare.sharing import rule_of
 from otshare.seeds import env_seed, restart_seed
 from otshare.sharing.labels import Relabel
-from otshare.train import run_dir
+from otshare.train import checkpoint, run_dir
 from otshare.train.buffer import ReplayBuffers, init_buffers
 from otshare.train.steps import stack
 from otshare.train.tasks import agent_position, check_spaces, make_task_env
@@ -118,25 +119,66 @@ def init_state(config, relabel: Relabel | None) -> tuple[RunState, list[str]]:
 
 
 def save_state(paths: run_dir.RunPaths, state: RunState) -> None:
-    """Write ``state`` as the run's checkpoint (host copies of the device arrays)."""
-    payload = dict(vars(state))
-    payload["learners"] = jax.device_get(state.learners)
-    payload["key"] = np.asarray(jax.device_get(state.key))
-    run_dir.save_checkpoint(paths, payload)
+    """Write ``state`` as the run's checkpoint, with no pickle (:mod:`otshare.train.checkpoint`):
+    every field but the logging window, which the evaluation before a checkpoint empties."""
+    checkpoint.save_state(paths.checkpoint, state, skip=("window",))
 
 
-def load_state(paths: run_dir.RunPaths, config) -> RunState:
-    """The state of the run's checkpoint, with a fresh logging window. Environments that could
-    not be pickled are made anew and reset with :func:`otshare.seeds.restart_seed`."""
-    payload = run_dir.load_checkpoint(paths)
-    payload["learners"] = restore_states(learner_of(config).load(),
-                                         jax.tree.map(jnp.asarray, payload["learners"]))
-    payload["key"] = jnp.asarray(payload["key"])
+def _restarted(config, state: RunState, paths: run_dir.RunPaths, why: str) -> None:
+    """``state``'s envs made anew, reset with :func:`otshare.seeds.restart_seed`, their episode
+    returns zeroed; one warning line says so."""
+    print(f"otshare: warning: the training environments of {paths.root} could not be restored "
+          f"({why}); they start new episodes (otshare.seeds.restart_seed), so the resumed run "
+          "will not repeat an uninterrupted one exactly", file=sys.stderr, flush=True)
+    state.envs, state.obs, state.pos = make_envs(
+        config, state.streams, lambda i, e: restart_seed(config.seed, i, state.agent_step, e))
+    state.ep_return[:] = 0
+
+
+def load_state(paths: run_dir.RunPaths, config, relabel: Relabel | None,
+               allow_pickle: bool = False) -> RunState:
+    """The state of the run's checkpoint, with a fresh logging window.
+
+    A fresh state (:func:`init_state` with ``relabel``, as the run started) is the template
+    every saved field is restored into (:func:`otshare.train.checkpoint.restore_fields`). The
+    environments are fresh ones brought to their saved state by replaying what each recorded
+    (:func:`otshare.train.checkpoint.replay_envs`); if any one does not reproduce its saved
+    observation, every env is made anew and reset with :func:`otshare.seeds.restart_seed`
+    instead, and a warning on stderr says so. A folder that holds only the pickled checkpoint
+    of an earlier otshare is read only with ``allow_pickle``
+    (:func:`otshare.train.run_dir.load_pickle`): its fields as they were pickled, those it
+    lacks from the fresh state."""
+    pickled = not paths.checkpoint.is_file() and paths.pickled_checkpoint.is_file()
+    old = run_dir.load_pickled_checkpoint(paths, allow_pickle) if pickled else None
+    fresh, _ = init_state(config, relabel)
+    if old is None:
+        saved = checkpoint.read_state(
+            paths.checkpoint,
+            "metrics.csv keeps every row written so far. To go on, delete "
+            f"{paths.checkpoint.name} and run --resume again (it restarts {paths.root} from the "
+            "start and rewrites metrics.csv), or keep this folder and train into another --out")
+        payload = checkpoint.restore_fields(fresh, saved, str(paths.checkpoint),
+                                            keep=("window", "envs"))
+        records = saved.get("envs")
+    else:  # a pickled checkpoint, allowed: its envs as pickled (None: they could not be)
+        payload = {f.name: old.get(f.name, getattr(fresh, f.name))
+                   for f in dataclasses.fields(RunState)}
+        payload["learners"] = jax.tree.map(jnp.asarray, payload["learners"])
+        payload["key"] = jnp.asarray(payload["key"])
+        payload["window"], records = fresh.window, None
+    payload["learners"] = restore_states(learner_of(config).load(), payload["learners"])
     state = RunState(**payload)
-    if state.envs is None:  # not picklable when saved: fresh envs, reset with a derived seed
-        state.envs, state.obs, state.pos = make_envs(
-            config, state.streams,
-            lambda i, e: restart_seed(config.seed, i, state.agent_step, e))
-        state.ep_return[:] = 0
+    if old is None:
+        specs = config.task_specs
+        state.envs = checkpoint.replay_envs(
+            records, lambda k: make_task_env(specs[k // state.streams]), state.obs, state.pos)
+        if state.envs is None:
+            _restarted(config, state, paths, "replaying their recorded resets and actions does "
+                       "not give the saved observations: a task that does not repeat itself")
+    elif state.envs is None:
+        _restarted(config, state, paths, "they could not be pickled")
+    for env in fresh.envs:
+        if env not in state.envs:
+            env.close()
     state.window = new_window(state.n_tasks)
     return state

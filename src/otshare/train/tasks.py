@@ -7,15 +7,18 @@ import numpy as np
 
 from otshare.config import TaskSpec
 from otshare.errors import UserError
+from otshare.train.replaylog import ReplayLog
 
 __all__ = ["make_task_env", "check_spaces", "agent_position", "episode_success"]
 
 
 def make_task_env(spec: TaskSpec) -> gym.Env:
-    """The environment of a task spec (:func:`otshare.envs.make_env` with its keyword arguments)."""
+    """The environment of a task spec (:func:`otshare.envs.make_env` with its keyword arguments),
+    wrapped in a :class:`~otshare.train.replaylog.ReplayLog` (which changes nothing it returns)
+    so that a checkpoint can restore it by replay."""
     from otshare.envs import make_env
 
-    return make_env(spec.env_id, **dict(spec.kwargs))
+    return ReplayLog(make_env(spec.env_id, **dict(spec.kwargs)))
 
 
 def check_spaces(envs: list[gym.Env], labels: list[str]) -> tuple[gym.Space, gym.Space]:
