@@ -53,12 +53,13 @@ def _load(path: Path) -> dict:
 
 def same_plan(a: dict, b: dict) -> list[str]:
     """The settings in which plans ``a`` and ``b`` differ: tasks, groups, seeds and every train
-    setting but the rule's own (``sharing``, ``share_reward``, ``seed``, :data:`IGNORED`)."""
-    from otshare.config import TrainConfig
-    from otshare.experiments.comparison import config_json, setting_differences
+    setting but each run's own (:data:`otshare.experiments.comparison.PER_RUN`) and
+    :data:`IGNORED`."""
+    from otshare.config import TrainConfig, config_json
+    from otshare.experiments.comparison import PER_RUN, setting_differences
 
     diffs = [k for k in ("tasks", "groups", "seeds") if a.get(k) != b.get(k)]
-    skip = IGNORED | {"sharing", "share_reward", "seed"}
+    skip = IGNORED | set(PER_RUN)
     ba, bb = ({k: v for k, v in p.get("base", {}).items() if k not in skip} for p in (a, b))
     return diffs + setting_differences(ba, bb, config_json(TrainConfig()), "base.")
 

@@ -27,7 +27,7 @@ def one_line(proc, needle, status=2):
 
 
 def test_a_folder_in_use_is_refused(tmp_path, otshare):
-    from otshare.experiments.compare import folder_lock
+    from otshare.experiments.comparison import folder_lock
 
     out = tmp_path / "cmp"
     with folder_lock(out):  # as a first command training into it holds it

@@ -73,8 +73,7 @@ def test_it_refuses_plans_that_differ(tmp_path, write_run, capsys):
 
 
 def test_a_setting_added_later_counts_only_if_it_is_off_its_default():
-    from otshare.config import TrainConfig
-    from otshare.experiments.comparison import config_json
+    from otshare.config import TrainConfig, config_json
 
     new = {"tasks": ["A-v0"], "seeds": [0], "base": config_json(TrainConfig())}
     old = json.loads(json.dumps(new))

@@ -9,7 +9,7 @@ import pytest
 
 from otshare import checks
 from otshare.config import TrainConfig, config_to_dict
-from otshare.experiments.compare import Arm, parse_arms
+from otshare.experiments.comparison import Arm, parse_arms
 from otshare.experiments.report.beyond import beyond_claims
 from otshare.experiments.report.compare import load_arms
 
@@ -123,7 +123,7 @@ def test_arms():
 
 
 def test_every_arm_and_seed_has_its_own_run_folder(tmp_path):
-    from otshare.experiments.compare import compare_specs
+    from otshare.experiments.comparison import compare_specs
 
     specs = compare_specs(TrainConfig(), parse_arms("none,ot,ot+relabel"), [0, 1], tmp_path,
                           "quick-")

@@ -208,7 +208,8 @@ def test_a_users_comparison_never_says_reproduced(tmp_path):
 
 # --------------------------------------------------------------------------- 7: one task
 def test_compare_refuses_one_task_before_anything_is_written(tmp_path):
-    from otshare.experiments.compare import compare, parse_arms
+    from otshare.experiments.compare import compare
+    from otshare.experiments.comparison import parse_arms
 
     cfg = TrainConfig(tasks=(TASKS[0],), sharing="none", total_steps=60, eval_every=30,
                       eval_episodes=1, sac=USER_SAC)

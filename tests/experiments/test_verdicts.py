@@ -7,6 +7,7 @@ from otshare.experiments.report.verdicts import (
     MARGIN,
     VERDICTS,
     combine,
+    compare_pair,
     count_some,
     greater,
     holds,
@@ -126,6 +127,4 @@ def test_above():
     ],
 )
 def test_pair_verdict_reads_the_interval_in_both_directions(ci, verdict):
-    from otshare.experiments.report.compare import pair_verdict
-
-    assert pair_verdict(ci, "A", "B") == verdict
+    assert compare_pair(ci, "A", "B") == verdict

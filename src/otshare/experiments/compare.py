@@ -5,7 +5,8 @@ A comparison is an experiment like the thesis's: its runs go through the same ru
 run isolated) under the same record (:mod:`otshare.experiments.sweep`), and its report
 (:mod:`otshare.experiments.report.compare`) uses the same statistics and verdict rules as the
 reproduction's. What a comparison is (its arms, directory layout, runs and plan) is defined in
-:mod:`otshare.experiments.comparison`; the names below are re-exported from there.
+:mod:`otshare.experiments.comparison`, below the report, which reads it; this module runs a
+comparison and then writes its report, so it sits above both.
 """
 
 from __future__ import annotations
@@ -16,22 +17,17 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from otshare.config import config_json
 from otshare.errors import UserError
 from otshare.experiments.comparison import (
     COMPARE_FILE,
-    LOCK_FILE,
     MIN_TASKS,
-    RUNS_DIR,
     Arm,
-    arm_of,
     compare_specs,
-    config_json,
     flag_for,
     folder_lock,
     learner_that_continues,
     make_plan,
-    parse_arms,
-    quick_sizes,
     setting_differences,
     shared_settings,
     with_matched,
@@ -45,9 +41,8 @@ from otshare.experiments.sweep import (
 )
 from otshare.provenance import command_line, machine_info
 
-__all__ = ["COMPARE_FILE", "LOCK_FILE", "MIN_TASKS", "RUNS_DIR", "Arm", "RunsFailed", "arm_of",
-           "check_inputs", "check_runnable", "compare", "compare_specs", "folder_lock",
-           "make_plan", "parse_arms", "quick_sizes"]
+__all__ = ["RunsFailed", "check_inputs", "check_runnable", "command_history", "compare"]
+
 
 class RunsFailed(RuntimeError):
     """Some runs of a comparison failed; the others finished and the report was written.
@@ -98,7 +93,7 @@ def check_runnable(base, arms: Sequence[Arm]) -> None:
     its platform, every arm's config is valid, the tasks exist with equal spaces, and
     relabelling tasks can relabel."""
     from otshare.experiments.runner import environment
-    from otshare.train.loop import check_run
+    from otshare.train.tasks import check_run
     from otshare.train.platform import check_platform
 
     # this process only checks and records: JAX must not take a GPU's memory for it that the

@@ -29,11 +29,12 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+from otshare.config import config_json
 from otshare.errors import UserError
 from otshare.experiments.runner import RunSpec
 
 __all__ = ["COMPARE_FILE", "LOCK_FILE", "MIN_TASKS", "OUTPUT_ONLY", "PER_RUN", "RUNS_DIR", "Arm",
-           "arm_of", "compare_specs", "config_json", "flag_for", "folder_lock",
+           "arm_of", "compare_specs", "flag_for", "folder_lock",
            "learner_that_continues", "make_plan", "matched_arm", "matched_times", "parse_arms",
            "quick_config", "quick_sizes", "setting_differences", "shared_settings",
            "with_matched", "with_updates"]
@@ -251,17 +252,11 @@ def compare_specs(base, arms: Sequence[Arm], seeds: Sequence[int], out: Path,
 
 
 PER_RUN = ("sharing", "share_reward", "seed")
-"""The settings each run of a comparison takes from compare's own flags (its arm and seed)."""
+"""The settings (``TrainConfig`` fields) each run of a comparison takes from compare's own flags
+(its arm and seed: ``--rules``, ``--share-rewards``, ``--seeds``), so they are no flags of
+``otshare compare``; every other setting is the comparison's, shared by all its runs."""
 OUTPUT_ONLY = ("tensorboard",)
 """Settings that change what a run writes, not what it computes."""
-"""The settings each run of a comparison sets itself; every other one is the comparison's."""
-
-
-def config_json(config) -> dict:
-    """A config as ``compare.json`` stores it (tuples as lists): :func:`otshare.config.config_json`."""
-    from otshare.config import config_json as as_json
-
-    return as_json(config)
 
 
 def shared_settings(base: dict) -> dict:

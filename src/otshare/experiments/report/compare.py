@@ -72,7 +72,6 @@ from otshare.experiments.report.verdicts import (
     MARGIN,
     MIN_SEEDS,
     PROTECT_TEXT,
-    compare_pair,
 )
 from otshare.experiments.report.weights import (
     CONSTANT_WEIGHT_RULES,
@@ -89,7 +88,7 @@ from otshare.train.progress import short_task
 
 __all__ = ["CONSTANT_WEIGHT_RULES", "ArmResults", "Protection", "RunCost",
            "build_compare_report", "group_matrix", "has_groups", "is_compare_dir", "load_arms",
-           "pair_of", "pair_verdict", "protection_of", "rank_correlation", "run_cost",
+           "pair_of", "protection_of", "rank_correlation", "run_cost",
            "weight_matrix", "weight_series"]
 
 REPORT_FILE = "compare.md"
@@ -152,12 +151,6 @@ def load_arms(source: Path | Sequence[Run], order: Sequence[str] = (),
 
 
 # --------------------------------------------------------------------------- weights
-def pair_verdict(d: agg.CI, a: str, b: str, margin: float = MARGIN) -> str:
-    """Words for the CI of ``A - B``: ``A > B``, ``B > A``, ``A ~ B`` or ``inconclusive``
-    (:func:`~otshare.experiments.report.verdicts.compare_pair`)."""
-    return compare_pair(d, a, b, margin)
-
-
 def _without_band(curve: agg.Curve) -> agg.Curve:
     nan = np.full_like(curve.mean, np.nan)
     return dataclasses.replace(curve, low=nan, high=nan)
