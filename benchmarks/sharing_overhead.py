@@ -56,10 +56,10 @@ import json
 import os
 import subprocess
 
-# As `otshare train` runs (otshare.cli.SINGLE_THREAD_XLA), unless XLA_FLAGS is set already.
-os.environ.setdefault(
-    "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-)
+from otshare.experiments.runner import SINGLE_THREAD_XLA  # imports no JAX
+
+# As `otshare train` runs, unless XLA_FLAGS is set already.
+os.environ.setdefault("XLA_FLAGS", SINGLE_THREAD_XLA)
 import sys
 import tempfile
 import time

@@ -24,15 +24,76 @@ import dataclasses
 import json as json_module
 import sys
 import time
+import typing
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Annotated, Literal, Optional, Union
+from typing import Annotated, Any, Literal, Optional, Union
 
 import tyro
 
 from otshare import __version__, checks
 from otshare.agents.registry import LEARNERS
+from otshare.agents.settings import LEARNER_SETTINGS
 from otshare.config import TrainConfig
 from otshare.errors import UserError
+from otshare.experiments import registry
+from otshare.experiments.comparison import PER_RUN
+from otshare.experiments.runner import SINGLE_THREAD_XLA
+from otshare.sharing import RULES
+
+
+# --------------------------------------------------------------------------- generated help
+# The help of every flag that names learners, learner settings, presets, suites or sharing rules
+# is built here from their registries, so that a new one is listed without editing a help text.
+def _either(names: Iterable[str]) -> str:
+    """``a, b or c``.
+
+    >>> _either(["a", "b", "c"]), _either(["a"])
+    ('a, b or c', 'a')
+    """
+    names = list(names)
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} or {names[-1]}"
+
+
+RULES_HELP = ", ".join(RULES)
+"""The sharing rules (the keys of :data:`otshare.sharing.RULES`), as the help lists them."""
+SHARING_HELP = (f"Sharing rule: {RULES_HELP} (what each weighs: docs/train.md); none trains "
+                "each task alone.")
+ALGO_HELP = (f"Learner: {_either(k for k, v in LEARNERS.items() if v.shares)} (with sharing), or "
+             f"{_either(k for k, v in LEARNERS.items() if not v.shares)} (each task alone, no "
+             "sharing); otshare.agents.registry.")
+LEARNER_SETTINGS_HELP = _either(f"{name} ({s.algo})" for name, s in LEARNER_SETTINGS.items())
+"""Every named learner setting with its learner (:data:`otshare.agents.settings.LEARNER_SETTINGS`)."""
+PRESETS_HELP = ", ".join(registry.names("preset"))
+SUITES_HELP = ", ".join(registry.names("suite"))
+
+_HINTS = typing.get_type_hints(TrainConfig, include_extras=True)
+
+
+def _flags(name: str, doc: str, annotations: dict[str, Any]) -> type:
+    """A subclass of ``TrainConfig`` called ``name`` as a command's flags: each field named in
+    ``annotations`` gets that annotation (its generated help, or hidden), with its default; every
+    other field is ``TrainConfig``'s, its docstring its help."""
+    defaults = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+    cls = dataclasses.make_dataclass(
+        name, [(k, t, dataclasses.field(default=defaults[k])) for k, t in annotations.items()],
+        bases=(TrainConfig,), frozen=True)
+    cls.__module__, cls.__doc__ = __name__, doc
+    return cls
+
+
+_GENERATED = {
+    "sharing": Annotated[_HINTS["sharing"], tyro.conf.arg(help=SHARING_HELP)],
+    "algo": Annotated[_HINTS["algo"], tyro.conf.arg(help=ALGO_HELP)],
+}
+
+TrainRunConfig = _flags("TrainRunConfig", """``TrainConfig`` as train's flags: the help of the
+fields that name registered rules and learners generated from their registries.""", _GENERATED)
+
+CompareRunConfig = _flags("CompareRunConfig", """``TrainConfig`` as compare's flags: the settings
+each run takes from compare's own flags (:data:`otshare.experiments.comparison.PER_RUN`) are not
+flags of compare (hidden from its ``--help``; given anyway, they are an error).""",
+    {**_GENERATED, **{k: tyro.conf.Suppress[_HINTS[k]] for k in PER_RUN}})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,13 +154,14 @@ class Train:
     override the preset's values; --resume RUN_DIR continues a killed run with its saved config.
     """
 
-    config: Annotated[TrainConfig, tyro.conf.arg(name="")]
+    config: Annotated[TrainRunConfig, tyro.conf.arg(name="")]
     out: Optional[Path] = None
     """Run directory to create (config.json, manifest.json, metrics.csv, sharing.csv, checkpoint.msgpack)."""
-    preset: Optional[str] = None
-    """Named preset giving the defaults: corner-ppo, left-right, multicolor-2, multicolor-4, multicolor-6, tiny."""
-    learner: Optional[str] = None
-    """Named learner setting giving the learner and its defaults: thesis (SAC, Table 4.5), sac-stable (SAC for otshare's rooms: no entropy bonus in the target, 3-step returns), minigrid-dqn (DQN for stock MiniGrid tasks), minigrid-al (it with advantage learning), minigrid-nstep (SAC for them, before) or dqn (docs/agents.md)."""
+    preset: Annotated[Optional[str], tyro.conf.arg(
+        help=f"Named preset giving the defaults: {PRESETS_HELP}.")] = None
+    learner: Annotated[Optional[str], tyro.conf.arg(
+        help=f"Named learner setting giving the learner and its defaults: {LEARNER_SETTINGS_HELP} "
+             "(what each is: docs/agents.md).")] = None
     config_file: Optional[Path] = None
     """A config.json (e.g. an earlier run's) giving the defaults; flags override it."""
     resume: Optional[Path] = None
@@ -291,19 +353,9 @@ def run_report(args: Report) -> None:
     print(f"report: {build_report(args.path)}")
 
 
-@dataclasses.dataclass(frozen=True)
-class CompareRunConfig(TrainConfig):
-    """``TrainConfig`` as compare's flags: the settings each run takes from compare's own flags
-    (``sharing``, ``share_reward``, ``seed``: :data:`otshare.experiments.comparison.PER_RUN`) are
-    not flags of compare (hidden from its ``--help``; given anyway, they are an error)."""
-
-    sharing: tyro.conf.Suppress[str] = "ot"
-    share_reward: tyro.conf.Suppress[str] = "source"
-    seed: tyro.conf.Suppress[int] = 0
-
-
 def _as(cls, config: TrainConfig):
-    """``config`` as an instance of ``cls`` (``TrainConfig`` or :class:`CompareRunConfig`)."""
+    """``config`` as an instance of ``cls`` (``TrainConfig``, :data:`TrainRunConfig` or
+    :data:`CompareRunConfig`)."""
     return cls(**{f.name: getattr(config, f.name) for f in dataclasses.fields(TrainConfig)})
 
 
@@ -312,26 +364,29 @@ class Compare:
     """Compare sharing rules on one task set: every rule x seed, then compare.md with CIs and verdicts.
 
     Give the tasks with --tasks (and their groups with --groups) or take a built-in --suite
-    (mt3, mt5, families, conflict, rooms, swap, sizes, traps; docs/compare.md), whose tasks, groups,
-    learner and budget are the defaults that flags override. Every train flag applies to all runs, except --sharing,
+    (docs/compare.md), whose tasks, groups, learner and budget are the defaults that flags
+    override. Every train flag applies to all runs, except --sharing,
     --share-reward and --seed, which compare sets per run from --rules, --share-rewards and
     --seeds (so they are not flags of compare). Needs at least two tasks. Finished runs are
     skipped and killed ones resumed, so the same command continues a comparison.
     """
 
     config: Annotated[CompareRunConfig, tyro.conf.arg(name="")]
-    suite: Optional[str] = None
-    """Built-in suite: mt3, mt5 (MOORE's MiniGrid suites), families (known groups), conflict (same observations, different rewards), rooms (small, quick), swap, sizes and traps (held out for judging rules, docs/protection.md)."""
-    rules: str = "none,full,ot"
-    """Comma-separated rules (none, full, ot, cds, oracle, align), each optionally RULE+LABEL (e.g. ot+relabel); none-Mx is none with M times the own-data updates."""
+    suite: Annotated[Optional[str], tyro.conf.arg(
+        help=f"Built-in suite: {SUITES_HELP} (what each is: docs/compare.md; the held-out ones: "
+             "docs/protection.md).")] = None
+    rules: Annotated[str, tyro.conf.arg(
+        help=f"Comma-separated rules ({RULES_HELP}), each optionally RULE+LABEL (e.g. "
+             "ot+relabel); none-Mx is none with M times the own-data updates.")] = "none,full,ot"
     matched: bool = True
     """With none and a sharing rule, also run the matched baseline none-Mx: none with as many own-data updates per round as a sharing round makes (none-2x with one partner per round); every 'sharing helps' is judged against it too (docs/compare.md)."""
     share_rewards: str = "source"
     """Comma-separated reward labels (source, zero, relabel) crossed with the rules given without one."""
     seeds: int = 3
     """Seeds per rule (0 .. N-1)."""
-    learner: Optional[str] = None
-    """Named learner setting (the learner and its defaults): thesis, sac-stable, minigrid-dqn, minigrid-al, minigrid-nstep or dqn (a suite brings its own)."""
+    learner: Annotated[Optional[str], tyro.conf.arg(
+        help=f"Named learner setting (the learner and its defaults): {LEARNER_SETTINGS_HELP} (a "
+             "suite brings its own; what each is: docs/agents.md).")] = None
     out: Optional[Path] = None
     """Comparison directory (default runs/compare-<suite>-<date>-<time>)."""
     quick: bool = False
@@ -351,7 +406,7 @@ def run_compare(args: Compare, default: TrainConfig) -> None:
     from otshare.experiments.comparison import parse_arms, quick_config
 
     arms = parse_arms(args.rules, args.share_rewards)
-    config = _as(TrainConfig, args.config)
+    config = args.config
     seeds = args.seeds
     if seeds < 1:
         raise UserError(f"--seeds must be >= 1, got {seeds}")
@@ -432,6 +487,11 @@ def _prescan(argv: list[str], flag: str) -> str | None:
     return found
 
 
+def _flag(field: str) -> str:
+    """The flag of a ``TrainConfig`` field: ``share_reward`` -> ``--share-reward``."""
+    return "--" + field.replace("_", "-")
+
+
 def _command(argv: list[str]) -> str | None:
     """The sub-command named in ``argv`` (its first word that is one)."""
     return next((a for a in argv if a in ("train", "compare")), None)
@@ -504,7 +564,7 @@ def _train_default(argv: list[str]) -> TrainConfig:
     config_file, preset = _prescan(argv, "--config-file"), _prescan(argv, "--preset")
     suite = _prescan(argv, "--suite") if command == "compare" else None
     if command == "compare":
-        given = [f for f in ("--sharing", "--share-reward", "--seed") if f in argv
+        given = [f for f in (_flag(k) for k in PER_RUN) if f in argv
                  or any(a.startswith(f + "=") for a in argv)]
         if given:
             raise UserError(f"compare sets {', '.join(given)} per run: use --rules, "
@@ -538,12 +598,6 @@ RUNNERS = {Toy: run_toy, ShowTask: run_show_task, Reproduce: run_reproduce, Repo
 WITH_DEFAULT = {Train: run_train, Compare: run_compare}  # runners that take the resolved defaults
 
 
-# XLA's CPU thread pool does not speed up these small networks, and its idle threads spin
-# against the host's NumPy work (the sharing distances) on the same cores: with one XLA thread a
-# 2-task ot round took 7.7 ms instead of 10.2 ms (benchmarks/NOTES.md). A user's XLA_FLAGS wins.
-SINGLE_THREAD_XLA = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-
-
 DEBUG_FLAG = "--debug"
 DEBUG_ENV = "OTSHARE_DEBUG"
 
@@ -556,7 +610,8 @@ def main(argv: list[str] | None = None) -> int:
     from otshare.interrupt import install
 
     install()
-    os.environ.setdefault("XLA_FLAGS", SINGLE_THREAD_XLA)  # read when the XLA backend starts
+    # one XLA thread, as the runner's workers (a user's XLA_FLAGS wins); read when XLA starts
+    os.environ.setdefault("XLA_FLAGS", SINGLE_THREAD_XLA)
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = DEBUG_FLAG in argv or os.environ.get(DEBUG_ENV, "") not in ("", "0")
     argv = [a for a in argv if a != DEBUG_FLAG]
@@ -594,7 +649,8 @@ def _main(argv: list[str]) -> int:
     default = _train_default(argv)
     commands = Union[
         Annotated[Toy, tyro.conf.subcommand("toy")],
-        Annotated[Train, tyro.conf.subcommand("train", default=Train(config=default))],
+        Annotated[Train, tyro.conf.subcommand(
+            "train", default=Train(config=_as(TrainRunConfig, default)))],
         Annotated[Compare, tyro.conf.subcommand(
             "compare", default=Compare(config=_as(CompareRunConfig, default)))],
         Annotated[ShowTask, tyro.conf.subcommand("show-task")],
@@ -611,7 +667,8 @@ def _main(argv: list[str]) -> int:
             args=argv,
         )
     args = checks.checked(args)
-    if type(args) in WITH_DEFAULT:
+    if type(args) in WITH_DEFAULT:  # the runs take a TrainConfig, not the flags' subclass
+        args = dataclasses.replace(args, config=_as(TrainConfig, args.config))
         WITH_DEFAULT[type(args)](args, default)
     else:
         RUNNERS[type(args)](args)

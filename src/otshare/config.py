@@ -122,13 +122,13 @@ class TrainConfig:
     tasks: tuple[str, ...] = ("OTShare/Room-Left-v0", "OTShare/Room-Right-v0")
     """Gymnasium task ids, each ID or ID:key=value,key=value; all must share observation and action spaces."""
     sharing: Literal[tuple(RULES)] = "ot"  # type: ignore[valid-type]  # the rule registry
-    """Sharing rule: none (train alone), full (shared batches weigh 1), ot (weight D_self / D_share), cds (per sample: Q_i(s, a) >= a quantile of Q_i on own data), oracle (1 within a declared group, 0 across; needs --groups), align (cos of the receiver's critic gradients on the shared and own batch over that on two own batches)."""
+    """Sharing rule: a key of otshare.sharing.RULES (otshare train --help lists them; what each weighs: docs/train.md); none trains each task alone."""
     share_reward: Literal["source", "zero", "relabel"] = "source"
     """Reward of shared transitions: source (the other task's, the thesis), zero (reward 0, as UDS), relabel (the receiving task's reward function; tasks must provide one)."""
     groups: tuple[str, ...] = ()
     """Declared task groups, each a +-separated list of tasks (index from 0 or label as in --tasks), e.g. 0+1 2+3; tasks named in none are groups of their own. Used by the oracle rule and compare's reports."""
     algo: Literal[tuple(LEARNERS)] = "sac"  # type: ignore[valid-type]  # the learner registry
-    """Learner: sac or dqn (with sharing), or ppo (each task alone, no sharing); otshare.agents.registry."""
+    """Learner: a key of otshare.agents.registry.LEARNERS (otshare train --help lists them); replay learners share, rollout learners train each task alone."""
     seed: int = 0
     """Seed of everything: parameters, replay sampling, environments, directions."""
     total_steps: int = 100_000

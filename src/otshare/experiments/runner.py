@@ -47,6 +47,7 @@ __all__ = [
     "RunOutcome",
     "RunSpec",
     "SINGLE_THREAD_ENV",
+    "SINGLE_THREAD_XLA",
     "is_finished",
     "run_all",
     "run_one",
@@ -58,8 +59,15 @@ ends; the runner adds its fields (name, wall time, post steps) once the post ste
 LOG_FILE = RunPaths(Path()).log.name
 """Each run's stdout and stderr."""
 
+# XLA's CPU thread pool does not speed up these small networks, and its idle threads spin
+# against the host's NumPy work (the sharing distances) on the same cores: with one XLA thread a
+# 2-task ot round took 7.7 ms instead of 10.2 ms (benchmarks/NOTES.md).
+SINGLE_THREAD_XLA = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+"""``XLA_FLAGS`` for one XLA CPU thread: every worker's, and the ``otshare`` command's own unless
+the user set ``XLA_FLAGS``."""
+
 SINGLE_THREAD_ENV: dict[str, str] = {
-    "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+    "XLA_FLAGS": SINGLE_THREAD_XLA,
     "OMP_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
