@@ -7,7 +7,7 @@ Run from the repository root::
 
 It prints a table and writes ``benchmarks/results/sharing_overhead.json``.
 
-What is timed: rounds of the *real trainer loop*, ``otshare.train.loop.run_replay``, nothing re-implemented
+What is timed: rounds of the *real trainer loop*, ``otshare.train.replay.run_replay``, nothing re-implemented
 and nothing subtracted. For each number of tasks (2 and 6, the thesis's multi-colour tasks of
 ``otshare.experiments.presets.multicolor_task_labels``, default ``SACConfig``: batch 256, buffer
 10k, learning_starts 400) two run states are built with ``state.init_state``, one with
@@ -15,17 +15,17 @@ and nothing subtracted. For each number of tasks (2 and 6, the thesis's multi-co
 flattened observations, 50 fresh directions per update, host NumPy), identical otherwise (same
 seed). Each is first advanced past ``learning_starts`` plus a few update rounds (this compiles the
 jitted steps). Then segments of ``rounds`` rounds are run alternately for the two rules, in a random
-order each repeat, by calling ``loop.run_replay`` with ``total_steps`` raised by one segment; the time of a
-segment is the growth of ``RunState.elapsed``, which ``loop.run_replay`` accumulates over the loop body (act,
+order each repeat, by calling ``replay.run_replay`` with ``total_steps`` raised by one segment; the time of a
+segment is the growth of ``RunState.elapsed``, which ``replay.run_replay`` accumulates over the loop body (act,
 env step, buffer add, sampling, sharing rule, jitted self + share update, metric sums) and which
-leaves out the evaluation and checkpoint that ``loop.run_replay`` does when a segment ends (with
+leaves out the evaluation and checkpoint that ``replay.run_replay`` does when a segment ends (with
 ``eval_episodes=1``; they are not part of a round). A round is one env step of every agent plus its
 self and share update (``share_with="random"``: one share update per agent per round).
 
 The ``ot`` overhead is the median over repeats of the within-repeat ratio
 ``time(ot segment) / time(full segment) - 1`` (paired, so load from other processes on this shared
 machine hits both alike). The host time of the rule itself is also timed alone (``n`` calls of the
-rule on batches of the same shape, as ``loop.run_replay`` makes them) to explain the difference.
+rule on batches of the same shape, as ``replay.run_replay`` makes them) to explain the difference.
 
 Two settings, each for 2 and 6 tasks: this process as it is started (on this machine it may use
 both CPUs, as a single ``otshare train`` does, so the ``ot`` round computes the rule on the host
@@ -120,7 +120,7 @@ def rule_host_time(n_tasks: int, repeats: int) -> dict:
 
 
 def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int = 0) -> dict:
-    from otshare.train import loop, state as run_state, steps
+    from otshare.train import replay, run_dir, state as run_state, steps, tasks
 
     states = {}
     tmp = tempfile.TemporaryDirectory()
@@ -129,13 +129,13 @@ def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int
         # any budget past learning_starts: a budget with no update is refused (config checks)
         cfg = _config(n_tasks, arm, 10**6)
         learning_starts = cfg.sac.learning_starts
-        relabel = loop.relabel_of(cfg)
+        relabel = tasks.relabel_of(cfg)
         state, labels = run_state.init_state(cfg, relabel)
-        paths = loop.RunPaths(Path(tmp.name) / arm)
+        paths = run_dir.RunPaths(Path(tmp.name) / arm)
         paths.root.mkdir(parents=True)
         step = learning_starts + warm_rounds
         cfg = _config(n_tasks, arm, step)
-        state = loop.run_replay(cfg, paths, state, labels, False, None, relabel)
+        state = replay.run_replay(cfg, paths, state, labels, False, None, relabel)
         states[arm] = [state, labels, paths, step, relabel]
     rng = np.random.default_rng(seed)
     names = list(states)
@@ -148,7 +148,7 @@ def measure(n_tasks: int, rounds: int, repeats: int, warm_rounds: int, seed: int
             step += rounds
             cfg = _config(n_tasks, name, step)
             before = state.elapsed
-            state = loop.run_replay(cfg, paths, state, labels, False, None, relabel)
+            state = replay.run_replay(cfg, paths, state, labels, False, None, relabel)
             samples[name].append((state.elapsed - before) / rounds)
             states[name] = [state, labels, paths, step, relabel]
     load_after = os.getloadavg()
@@ -207,7 +207,7 @@ def run(quick: bool) -> dict:
     ]
     return {
         **result_header("sharing_overhead", "python benchmarks/sharing_overhead.py", quick),
-        "method": "RunState.elapsed growth over segments of loop.run_replay (loop body only; the "
+        "method": "RunState.elapsed growth over segments of replay.run_replay (loop body only; the "
                   "evaluation/checkpoint at segment end excluded), full and ot interleaved",
         "tasks": "multicolor_task_labels(n), default SACConfig and OTConfig, share_with=random",
         "cases": cases,
@@ -285,7 +285,7 @@ def exp_batched_sliced_weights(fa, fp, fn, rng, n_projections=50, max_weight=1.0
 
 
 def exp_compare_rule(n_tasks: int, repeats: int = 7) -> dict:
-    """EXPERIMENT: ms per round of the rule loop as ``loop.run_replay`` calls it vs the batched prototype."""
+    """EXPERIMENT: ms per round of the rule loop as ``replay.run_replay`` calls it vs the batched prototype."""
     from otshare.sharing import OTConfig, decide, make_rule, rule_inputs
 
     rng = np.random.default_rng(0)

@@ -33,7 +33,7 @@ Targets: steady time per agent-update flat within 20% from 2 to 12 tasks (max ov
 n - 1 <= 0.2); peak memory of the 6-task run under 1.5 GiB.
 
 ``--profile N ...`` runs an instrumented copy of the run (in the same process, one run per N): the
-trainer's own ``state.init_state`` and ``loop.run_replay``, with timing wrappers around the functions it calls
+trainer's own ``state.init_state`` and ``replay.run_replay``, with timing wrappers around the functions it calls
 (the round's ``act_all`` and jitted steps with ``block_until_ready``; ``env.step`` / ``env.reset``;
 ``add``; ``sample``; ``needs.features``; the sharing rule; ``evaluate``; ``save_state``) so that a
 round's time is split into sections, plus a cProfile of a second run. This is measurement only:
@@ -211,17 +211,17 @@ class Sections:
 
 def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: bool) -> dict:
     """One instrumented run (see the module docstring); returns the section split."""
-    from otshare.train import acting, loop, needs, round as rnd, run_dir, state as run_state
+    from otshare.train import acting, needs, replay, round as rnd, run_dir, state as run_state
 
     config = make_config(n, eval_every, learning_starts)
     sec = Sections()
     saved = {(mod, name): getattr(mod, name) for mod, name in
-             ((loop, "replay_steps"), (acting, "add"), (rnd, "sample"), (needs, "features"),
-              (loop, "evaluate"), (loop, "save_state"), (run_dir, "write_rows"),
-              (loop, "rule_of"))}
+             ((replay, "replay_steps"), (acting, "add"), (rnd, "sample"), (needs, "features"),
+              (replay, "evaluate"), (replay, "save_state"), (run_dir, "write_rows"),
+              (replay, "rule_of"))}
     try:
         def replay_steps(module):  # the round's jitted calls, blocked and timed (not evaluation's)
-            steps = saved[(loop, "replay_steps")](module)
+            steps = saved[(replay, "replay_steps")](module)
             return steps._replace(
                 act_all=sec.wrap("act (act_all, blocked)", steps.act_all, block=True),
                 self_step=sec.wrap("jitted self step", steps.self_step, block=True),
@@ -229,11 +229,11 @@ def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: boo
                 share_only=sec.wrap("jitted share step (after the rule)", steps.share_only,
                                     block=True))
 
-        loop.replay_steps = replay_steps
+        replay.replay_steps = replay_steps
         acting.add = sec.wrap("buffer add", saved[(acting, "add")])
         rnd.sample = sec.wrap("buffer sample", saved[(rnd, "sample")])
         needs.features = sec.wrap("features (uint8 -> float32)", saved[(needs, "features")])
-        loop.save_state = sec.wrap("checkpoint", saved[(loop, "save_state")])
+        replay.save_state = sec.wrap("checkpoint", saved[(replay, "save_state")])
         run_dir.write_rows = sec.wrap("csv", saved[(run_dir, "write_rows")])
 
         class TimedRule:  # the run's rule, its calls timed
@@ -246,10 +246,11 @@ def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: boo
             def __call__(self, inputs, state, rng):
                 return self.call(inputs, state, rng)
 
-        loop.rule_of = lambda config: TimedRule(saved[(loop, "rule_of")](config), config.sharing)
-        loop.evaluate = sec.wrap("evaluation", saved[(loop, "evaluate")])
+        replay.rule_of = lambda config: TimedRule(saved[(replay, "rule_of")](config),
+                                                  config.sharing)
+        replay.evaluate = sec.wrap("evaluation", saved[(replay, "evaluate")])
         with tempfile.TemporaryDirectory() as tmp:
-            paths = loop.RunPaths(Path(tmp) / "run")
+            paths = run_dir.RunPaths(Path(tmp) / "run")
             paths.root.mkdir()
             t0 = time.perf_counter()
             state, labels = run_state.init_state(config, None)
@@ -261,7 +262,7 @@ def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: boo
             t1 = time.perf_counter()
             if prof:
                 prof.enable()
-            state = loop.run_replay(config, paths, state, labels, False, None, None)
+            state = replay.run_replay(config, paths, state, labels, False, None, None)
             if prof:
                 prof.disable()
             t_run = time.perf_counter() - t1

@@ -186,9 +186,9 @@ def test_rule_overlapped_with_the_self_update_gives_the_same_run(overlap, tiny_r
                                                                   monkeypatch, rows):
     # the round either dispatches the self update before the host computes the distances and
     # makes the share updates in a second call, or makes one fused call: same run either way
-    from otshare.train import loop
+    from otshare.train import replay
 
-    monkeypatch.setattr(loop, "overlap_rule", lambda: overlap)
+    monkeypatch.setattr(replay, "overlap_rule", lambda: overlap)
     out = tmp_path / "run"
     train(get_preset("tiny"), out, progress=False)
     assert rows(out / "metrics.csv") == rows(tiny_run / "metrics.csv")

@@ -21,7 +21,7 @@ from otshare.config import TrainConfig
 from otshare import sharing as sharing_rules
 from otshare.sharing import RULES, RuleEntry, ShareDecision, decide
 from otshare.sharing.align import AlignRule
-from otshare.train import loop, train
+from otshare.train import loop, replay, train
 from otshare.train.tasks import make_task_env
 from otshare.config import parse_task
 
@@ -172,7 +172,7 @@ def test_n_step_batches_bootstrap_with_gamma_to_the_m(stub, tmp_path, monkeypatc
     # batches must be a stored row, with the discount gamma ** (rewards summed in that row)
     stub([0.5, 0.5], measures=False)
     seen = []
-    real_steps = loop.replay_steps
+    real_steps = replay.replay_steps
 
     def with_spy(module):  # the round's fused self+share step, watched
         steps = real_steps(module)
@@ -183,8 +183,8 @@ def test_n_step_batches_bootstrap_with_gamma_to_the_m(stub, tmp_path, monkeypatc
 
         return steps._replace(share_step=spy)
 
-    monkeypatch.setattr(loop, "replay_steps", with_spy)
-    monkeypatch.setattr(loop, "overlap_rule", lambda: False)  # the fused call
+    monkeypatch.setattr(replay, "replay_steps", with_spy)
+    monkeypatch.setattr(replay, "overlap_rule", lambda: False)  # the fused call
     config = TrainConfig(tasks=tasks(2), sharing="stub", seed=2, total_steps=2 * 12,
                          eval_every=12, eval_episodes=1,
                          sac=sac.SACConfig(buffer_size=64, batch_size=16, learning_starts=12,
@@ -213,7 +213,7 @@ def test_n_step_batches_bootstrap_with_gamma_to_the_m(stub, tmp_path, monkeypatc
 @pytest.mark.parametrize("measures", [True, False])
 def test_share_update_is_sac_update_on_the_partner_batch_with_the_rule_weight(
         overlap, measures, stub, tmp_path, monkeypatch):
-    monkeypatch.setattr(loop, "overlap_rule", lambda: overlap)
+    monkeypatch.setattr(replay, "overlap_rule", lambda: overlap)
     rule = stub([0.37, 0.81], measures)
     before, after = _run(_config(2), tmp_path / "run")
     assert before.agent_step == L - 1 and after.agent_step == L
@@ -242,7 +242,7 @@ def test_share_update_is_sac_update_on_the_partner_batch_with_the_rule_weight(
 @pytest.mark.parametrize("overlap", [True, False])
 def test_share_with_all_updates_on_every_partner_in_turn_with_its_weight(overlap, stub, tmp_path,
                                                                          monkeypatch):
-    monkeypatch.setattr(loop, "overlap_rule", lambda: overlap)
+    monkeypatch.setattr(replay, "overlap_rule", lambda: overlap)
     weights = np.array([[0.2, 0.5, 0.9], [0.7, 0.3, 0.6]])  # [s, i]: s-th share update of task i
     rule = stub(weights.ravel())
     before, after = _run(_config(3, share_with="all"), tmp_path / "run")
@@ -313,7 +313,7 @@ def _relabelled_batch(buffers, source: int, receiver: int, mode: str) -> sac.Bat
 @pytest.mark.parametrize("mode", ["source", "zero", "relabel"])
 @pytest.mark.parametrize("overlap", [True, False])
 def test_shared_batch_carries_the_reward_label(mode, overlap, stub, tmp_path, monkeypatch):
-    monkeypatch.setattr(loop, "overlap_rule", lambda: overlap)
+    monkeypatch.setattr(replay, "overlap_rule", lambda: overlap)
     stub([0.6, 0.9])
     before, after = _run(_config(2, share_reward=mode), tmp_path / "run")
     buf = after.buffers
@@ -414,7 +414,7 @@ def test_alignments_second_own_batch_is_a_new_draw_of_the_receivers_own_buffer(
     # receiver's own buffer, and align_self the cosine of the gradients on the two batches
     rule = stub([1.0, 1.0], needs=frozenset({"alignment"}))
     seen = {}
-    real_steps = loop.replay_steps
+    real_steps = replay.replay_steps
 
     def with_spy(module):
         steps = real_steps(module)
@@ -429,7 +429,7 @@ def test_alignments_second_own_batch_is_a_new_draw_of_the_receivers_own_buffer(
 
         return steps._replace(self_step=self_spy, alignment=align_spy)
 
-    monkeypatch.setattr(loop, "replay_steps", with_spy)
+    monkeypatch.setattr(replay, "replay_steps", with_spy)
     config = _config(2)
     config = dataclasses.replace(config, sac=dataclasses.replace(config.sac, buffer_size=64))
     before, after = _run(config, tmp_path / "run")
@@ -453,7 +453,7 @@ def _spy_alignment(monkeypatch, rule) -> list:
     """Record, per call of ``ReplaySteps.alignment``, the update round it ran in (the number of
     rule calls before it) and the cosines it returned."""
     measured = []
-    real_steps = loop.replay_steps
+    real_steps = replay.replay_steps
 
     def with_spy(module):
         steps = real_steps(module)
@@ -465,7 +465,7 @@ def _spy_alignment(monkeypatch, rule) -> list:
 
         return steps._replace(alignment=align_spy)
 
-    monkeypatch.setattr(loop, "replay_steps", with_spy)
+    monkeypatch.setattr(replay, "replay_steps", with_spy)
     return measured
 
 
@@ -577,7 +577,7 @@ def test_per_sample_weights_reach_the_share_update_on_distinct_samples(stub, tmp
     w[0, ::2], w[1, :3] = 1.0, 0.5
     stub(w, measures=False)
     seen = []
-    real_steps = loop.replay_steps
+    real_steps = replay.replay_steps
 
     def with_spy(module):  # the round's fused self+share step, watched
         steps = real_steps(module)
@@ -588,8 +588,8 @@ def test_per_sample_weights_reach_the_share_update_on_distinct_samples(stub, tmp
 
         return steps._replace(share_step=spy)
 
-    monkeypatch.setattr(loop, "replay_steps", with_spy)
-    monkeypatch.setattr(loop, "overlap_rule", lambda: False)  # the fused call
+    monkeypatch.setattr(replay, "replay_steps", with_spy)
+    monkeypatch.setattr(replay, "overlap_rule", lambda: False)  # the fused call
     config = _config(2)
     config = dataclasses.replace(config, sac=dataclasses.replace(config.sac, buffer_size=64))
     before, after = _run(config, tmp_path / "run")
@@ -648,8 +648,8 @@ def test_the_trainer_builds_its_rule_with_the_run_s_ot_options(tmp_path, monkeyp
     # --ot.max-weight must reach the rule the trainer uses: on batches X, X + 2t (own_second) and
     # X + t (shared) the ot weight is D_self / D_share = 2 when max_weight allows it
     built = []
-    make = loop.rule_of
-    monkeypatch.setattr(loop, "rule_of",
+    make = replay.rule_of
+    monkeypatch.setattr(replay, "rule_of",
                         lambda *a, **kw: built.append(make(*a, **kw)) or built[-1])
     config = dataclasses.replace(_config(2, sharing="ot"),
                                  ot=sharing_rules.OTConfig(max_weight=3.0))

@@ -13,9 +13,9 @@ A learner is a module of pure functions on typed state (``otshare.agents.sac``,
     ``critic_grad(state, batch)`` (the critic loss's gradient, for rules that need
     ``alignment``, e.g. align), ``Batch`` and ``METRIC_NAMES``, and optionally ``restore(states)``
     (a checkpoint's stacked states, written by an earlier otshare, in the module's current layout;
-    :func:`restore_states`); its hyper-parameters carry the replay settings (``buffer_size``,
-    ``batch_size``, ``learning_starts``, ``update_frequency``, ``gradient_steps``, ``num_envs``,
-    ``n_step``, ``gamma``).
+    :func:`restore_states`); its hyper-parameters are a subclass of
+    :class:`~otshare.agents.config.ReplaySettings` (the buffer, batch, warm-up, replay ratio,
+    envs per task, n-step and count bonus), with ``gamma``.
 ``rollout`` (on-policy; each task alone, no sharing)
     trained task by task (:mod:`otshare.train.onpolicy`). The module provides ``init``, ``act``,
     ``act_step(state, obs, key, t) -> (action, log_prob, value)``, ``Rollout`` and

@@ -1,15 +1,8 @@
 """The trainer's entry points: :func:`train` a config into a new run folder, :func:`resume` one.
 
-A run is driven by its learner's kind (:mod:`otshare.agents.registry`):
-
-* **replay** learners (SAC) are trained in rounds, all tasks side by side
-  (:func:`run_replay`): each round is :func:`otshare.train.round.play_round` (act, store, self
-  update, rule, reward label, share update, window); every ``eval_every`` agent steps the agents
-  are evaluated (:func:`otshare.train.evaluation.evaluate`), one metrics row per task is built
-  from the window (:func:`otshare.train.window.window_rows`), a checkpoint holding the whole run
-  state and those rows is written atomically, and then the rows go to the writers
-  (:mod:`otshare.train.writers`: the record files, the console, TensorBoard, the user's callback);
-* **rollout** learners (PPO) train each task alone (:mod:`otshare.train.onpolicy`).
+A run is driven by its learner's kind (:func:`otshare.train.kinds.kind_of`): **replay** learners
+(SAC, DQN) are trained in rounds, all tasks side by side (:mod:`otshare.train.replay`);
+**rollout** learners (PPO) train each task alone (:mod:`otshare.train.onpolicy`).
 
 Environment steps are round-robin, so an n-task run of ``total_steps`` gives each agent
 ``total_steps // n``. A run killed at any moment resumes from its last checkpoint: the record
@@ -30,29 +23,18 @@ import time
 from pathlib import Path
 
 import jax
-import numpy as np
 
-from otshare.agents.registry import learner_of
 from otshare.config import TrainConfig, save_config
 from otshare.errors import UserError
 from otshare.provenance import command_line, machine_info
-from otshare.seeds import env_seed
-from otshare.sharing import rule_of
-from otshare.sharing.labels import Relabel, relabel_spec
 from otshare.train import run_dir
-from otshare.train.evaluation import evaluate
-from otshare.train.onpolicy import run_rollout
+from otshare.train.kinds import kind_of
 from otshare.train.platform import check_platform
-from otshare.train.round import RoundContext, play_round
-from otshare.train.run_dir import RunPaths, RunStatus, read_run_config, run_status
-from otshare.train.steps import overlap_rule, replay_steps
-from otshare.train.state import RunState, init_state, load_state, save_state
-from otshare.train.tasks import check_spaces, make_task_env
-from otshare.train.window import Window, new_window, window_rows
-from otshare.train.writers import Callback, make_writers, tensorboard_class
+from otshare.train.run_dir import RunPaths, read_run_config
+from otshare.train.writers import Callback, tensorboard_class
 
-__all__ = ["RunPaths", "RunState", "RunStatus", "Window", "check_run", "evaluate", "finish",
-           "read_run_config", "resume", "run_replay", "run_status", "train"]
+__all__ = ["finish", "resume", "train"]
+
 
 
 def _manifest(config: TrainConfig) -> dict:
@@ -76,92 +58,6 @@ def _manifest(config: TrainConfig) -> dict:
     }
 
 
-def relabel_of(config: TrainConfig) -> Relabel | None:
-    """The run's relabelling (``--share-reward relabel``), checked on fresh environments; None
-    for the other labels. ``ValueError`` naming a task that cannot relabel."""
-    if config.share_reward != "relabel":
-        return None
-    specs = config.task_specs
-    envs = [make_task_env(s) for s in specs]
-    infos = [env.reset(seed=env_seed(config.seed, i))[1] for i, env in enumerate(envs)]
-    return relabel_spec(envs, [s.label for s in specs], infos)
-
-
-def check_run(config: TrainConfig) -> None:
-    """Raise ``ValueError`` if ``config`` cannot train: an unknown task, tasks whose spaces
-    differ (for learners that share), or relabelling asked of a task that cannot (the checks
-    ``train`` makes before it writes anything; the JAX platform is checked apart,
-    :func:`~otshare.train.platform.check_platform`)."""
-    specs = config.task_specs
-    envs = [make_task_env(s) for s in specs]
-    try:
-        if learner_of(config).shares:
-            check_spaces(envs, [s.label for s in specs])
-        relabel_of(config)
-    finally:
-        for env in envs:
-            env.close()
-
-
-# --------------------------------------------------------------------------- replay learners
-def round_context(config: TrainConfig, relabel: Relabel | None, n_actions: int) -> RoundContext:
-    """What every round of a replay learner's run uses (:class:`RoundContext`)."""
-    learner = learner_of(config)
-    module = learner.load()
-    return RoundContext(
-        learner=module, steps=replay_steps(module), hp=learner.hyper(config),
-        rule=rule_of(config), groups=np.asarray(config.group_ids),
-        share_reward=config.share_reward, share_with=config.share_with, relabel=relabel,
-        overlap=overlap_rule(), n_actions=n_actions, share_update=config.share_update)
-
-
-def _evaluation(state: RunState, config: TrainConfig, labels: list[str],
-                metric_names) -> tuple[list[dict], list[dict]]:
-    """Evaluate, build the window's rows, keep them in the state, start a new window."""
-    eval_ret, eval_succ = evaluate(state.learners, config)
-    rows, share_rows = window_rows(state.window, state.agent_step, state.elapsed, labels,
-                                   metric_names, eval_ret, eval_succ)
-    state.rows.extend(rows)
-    state.share_rows.extend(share_rows)
-    state.window = new_window(len(labels))
-    return rows, share_rows
-
-
-def run_replay(config: TrainConfig, paths: RunPaths, state: RunState, labels: list[str],
-               progress: bool, on_eval: Callback | None, relabel: Relabel | None) -> RunState:
-    """Rounds until every agent has ``config.agent_steps`` steps: evaluation, checkpoint and
-    writers every ``eval_every`` agent steps (module docstring)."""
-    # NumPy's BLAS (the sliced projections) otherwise starts threads that spin against XLA's on
-    # the same cores: whole runs were 6-7x slower on a loaded 2-core machine (benchmarks/NOTES.md).
-    from threadpoolctl import threadpool_limits
-
-    from otshare.train.progress import TrainProgress, describe
-
-    ctx = round_context(config, relabel, state.envs[0].action_space.n)
-    total = config.agent_steps
-    with TrainProgress(total, labels, enabled=progress, start=state.agent_step) as bar, \
-            threadpool_limits(limits=1, user_api="blas"):
-        writers = make_writers(config, paths, bar, on_eval)
-        try:
-            bar.print(describe(config, paths.root, state.agent_step or None))
-            while state.agent_step < total:
-                t0 = time.perf_counter()
-                play_round(state, ctx)
-                state.elapsed += time.perf_counter() - t0
-                if state.agent_step % config.eval_every == 0 or state.agent_step == total:
-                    rows, share_rows = _evaluation(state, config, labels,
-                                                   ctx.learner.METRIC_NAMES)
-                    save_state(paths, state)  # the checkpoint holds the rows before they go out
-                    for writer in writers:
-                        writer.write(rows, share_rows, state)
-                elif state.agent_step % 100 < state.streams:
-                    bar.update(state.agent_step, None)
-        finally:
-            for writer in writers:
-                writer.close()
-    return state
-
-
 # --------------------------------------------------------------------------- the run's end
 def finish(paths: RunPaths, rows: list[dict], labels: list[str], progress: bool,
            wall_time_s: float | None = None) -> None:
@@ -182,7 +78,7 @@ def finish(paths: RunPaths, rows: list[dict], labels: list[str], progress: bool,
 def _refuse_existing(paths: RunPaths) -> None:
     if paths.root.exists() and not paths.root.is_dir():
         raise UserError(f"--out {paths.root} is a file; give a directory to create (or an empty one)")
-    if paths.checkpoint.exists() or paths.metrics.exists():
+    if paths.checkpoint.exists() or paths.pickled_checkpoint.exists() or paths.metrics.exists():
         if run_dir.is_finished(paths.root):
             raise FileExistsError(f"{paths.root} already holds a finished run; choose another "
                                   f"--out (its results: otshare report {paths.root})")
@@ -206,20 +102,15 @@ def train(config: TrainConfig, out: Path, progress: bool = True,
         tensorboard_class()
     paths = RunPaths(Path(out))
     _refuse_existing(paths)
-    labels = [s.label for s in config.task_specs]
-    replay = learner_of(config).kind == "replay"
-    state = relabel = None
-    if replay:  # validated (tasks, spaces, relabelling) before anything is written
-        relabel = relabel_of(config)
-        state, labels = init_state(config, relabel)
-    else:
-        check_run(config)
+    kind = kind_of(config)
+    start = kind.start(config)  # validated before anything is written
     for note in notes:
         print(note, file=sys.stderr, flush=True)
     paths.root.mkdir(parents=True, exist_ok=True)
     save_config(config, paths.config)
     paths.manifest.write_text(json.dumps(_manifest(config), indent=2) + "\n")
-    _run(config, paths, state, labels, progress, on_eval, relabel, started)
+    rows = kind.run(config, paths, start, progress, on_eval)
+    finish(paths, rows, start.labels, progress, time.perf_counter() - started)
     return paths.root
 
 
@@ -233,32 +124,8 @@ def resume(run_dir_: Path, progress: bool = True, on_eval: Callback | None = Non
     check_platform()
     paths = RunPaths(Path(run_dir_))
     config = read_run_config(paths)
-    labels = [s.label for s in config.task_specs]
-    state = relabel = None
-    if learner_of(config).kind == "replay":
-        relabel = relabel_of(config)
-        if not (paths.checkpoint.exists() or paths.pickled_checkpoint.exists()):
-            # killed before the first evaluation: nothing to keep
-            state, labels = init_state(config, relabel)
-            for p in (paths.metrics, paths.sharing):
-                p.unlink(missing_ok=True)
-        else:
-            state = load_state(paths, config, relabel, allow_pickle)
-            run_dir.write_rows(paths.metrics, state.rows, "w")
-            run_dir.write_rows(paths.sharing, state.share_rows, "w")
-    _run(config, paths, state, labels, progress, on_eval, relabel, started)
+    kind = kind_of(config)
+    start = kind.reopen(config, paths, allow_pickle)
+    rows = kind.run(config, paths, start, progress, on_eval)
+    finish(paths, rows, start.labels, progress, time.perf_counter() - started)
     return paths.root
-
-
-def _run(config: TrainConfig, paths: RunPaths, state: RunState | None, labels: list[str],
-         progress: bool, on_eval: Callback | None, relabel: Relabel | None,
-         started: float) -> None:
-    """Train what is left of the run, then :func:`finish` it (``started``: this invocation's
-    ``time.perf_counter()`` at its start)."""
-    if state is None:  # a rollout learner: each task alone
-        rows = run_rollout(config, paths, labels, progress)
-    else:
-        if state.agent_step < config.agent_steps:
-            state = run_replay(config, paths, state, labels, progress, on_eval, relabel)
-        rows = state.rows
-    finish(paths, rows, labels, progress, time.perf_counter() - started)

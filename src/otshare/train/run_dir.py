@@ -45,7 +45,7 @@ from otshare.errors import UserError
 __all__ = ["METRICS_COLUMNS", "PICKLED_VERSION", "ROLLOUT_COLUMNS", "SHARE_COLUMNS",
            "TIMING_COLUMNS", "DamagedFile", "RunPaths", "RunStatus", "is_finished", "load_pickle",
            "load_pickled_checkpoint", "mark_finished", "read_done", "read_rows",
-           "read_run_config", "run_status", "write_atomic", "write_rows"]
+           "read_run_config", "reached_step", "run_status", "write_atomic", "write_rows"]
 
 PICKLED_VERSION = 3
 """The version of the last pickled checkpoints (``checkpoint.pkl``), the only one
@@ -201,19 +201,35 @@ class RunStatus(NamedTuple):
     finished: bool
 
 
+def reached_step(rows: list[dict], n_tasks: int) -> int:
+    """The agent step every task has reached by the rows of ``metrics.csv``: over the tasks, the
+    least of each task's largest ``agent_step`` (0 for a task with no row yet). A replay
+    learner writes every task's row at each evaluation, a rollout learner one row per task at
+    its end, so one definition serves both.
+
+    >>> reached_step([{"task_index": "0", "agent_step": "500"}], 2)
+    0
+    >>> rows = [{"task_index": i, "agent_step": s} for i in ("0", "1") for s in ("50", "90")]
+    >>> reached_step(rows, 2)
+    90
+    """
+    best = [0] * n_tasks
+    for r in rows:
+        i, step = r.get("task_index"), r.get("agent_step")
+        if i in (None, "") or step in (None, ""):
+            continue
+        k = int(float(i))
+        if 0 <= k < n_tasks:
+            best[k] = max(best[k], int(float(step)))
+    return min(best, default=0)
+
+
 def run_status(run_dir: Path) -> RunStatus:
     """The progress of the run in ``run_dir`` as its ``config.json``, ``metrics.csv`` and
     ``done.json`` tell (a resume starts from the last checkpoint, written with the last rows)."""
-    from otshare.agents.registry import learner_of
-
     paths = RunPaths(Path(run_dir))
     config = read_run_config(paths)
-    rows = read_rows(paths.metrics)
-    if learner_of(config).kind == "rollout":  # one row per task, at its end
-        step = config.agent_steps if len({r.get("task_index") for r in rows}) >= len(
-            config.tasks) else 0
-    else:
-        step = max((int(float(r["agent_step"])) for r in rows if r.get("agent_step")), default=0)
+    step = reached_step(read_rows(paths.metrics), len(config.tasks))
     return RunStatus(step, config.agent_steps, is_finished(paths.root))
 
 

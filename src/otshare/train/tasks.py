@@ -5,11 +5,15 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from otshare.config import TaskSpec
+from otshare.agents.registry import learner_of
+from otshare.config import TaskSpec, TrainConfig
 from otshare.errors import UserError
+from otshare.seeds import env_seed
+from otshare.sharing.labels import Relabel, relabel_spec
 from otshare.train.replaylog import ReplayLog
 
-__all__ = ["make_task_env", "check_spaces", "agent_position", "episode_success"]
+__all__ = ["agent_position", "check_run", "check_spaces", "episode_success", "make_task_env",
+           "relabel_of"]
 
 
 def make_task_env(spec: TaskSpec) -> gym.Env:
@@ -71,3 +75,30 @@ def episode_success(env: gym.Env, terminated: bool, reward: float, info: dict) -
     if _is_minigrid(env):
         return float(bool(terminated) and reward > 0)
     return float("nan")
+
+
+def relabel_of(config: TrainConfig) -> Relabel | None:
+    """The run's relabelling (``--share-reward relabel``), checked on fresh environments; None
+    for the other labels. ``ValueError`` naming a task that cannot relabel."""
+    if config.share_reward != "relabel":
+        return None
+    specs = config.task_specs
+    envs = [make_task_env(s) for s in specs]
+    infos = [env.reset(seed=env_seed(config.seed, i))[1] for i, env in enumerate(envs)]
+    return relabel_spec(envs, [s.label for s in specs], infos)
+
+
+def check_run(config: TrainConfig) -> None:
+    """Raise ``ValueError`` if ``config`` cannot train: an unknown task, tasks whose spaces
+    differ (for learners that share), or relabelling asked of a task that cannot (the checks
+    ``train`` makes before it writes anything; the JAX platform is checked apart,
+    :func:`~otshare.train.platform.check_platform`)."""
+    specs = config.task_specs
+    envs = [make_task_env(s) for s in specs]
+    try:
+        if learner_of(config).shares:
+            check_spaces(envs, [s.label for s in specs])
+        relabel_of(config)
+    finally:
+        for env in envs:
+            env.close()
