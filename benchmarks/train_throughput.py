@@ -35,7 +35,7 @@ n - 1 <= 0.2); peak memory of the 6-task run under 1.5 GiB.
 ``--profile N ...`` runs an instrumented copy of the run (in the same process, one run per N): the
 trainer's own ``state.init_state`` and ``replay.run_replay``, with timing wrappers around the functions it calls
 (the round's ``act_all`` and jitted steps with ``block_until_ready``; ``env.step`` / ``env.reset``;
-``add``; ``sample``; ``needs.features``; the sharing rule; ``evaluate``; ``save_state``) so that a
+``add``; ``sample``; ``needs.feature_values``; the sharing rule; ``evaluate``; ``save_state``) so that a
 round's time is split into sections, plus a cProfile of a second run. This is measurement only:
 nothing of ``src/`` is changed (the wrappers are set on the module objects of this process).
 """
@@ -216,7 +216,7 @@ def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: boo
     config = make_config(n, eval_every, learning_starts)
     sec = Sections()
     saved = {(mod, name): getattr(mod, name) for mod, name in
-             ((replay, "replay_steps"), (acting, "add"), (rnd, "sample"), (needs, "features"),
+             ((replay, "replay_steps"), (acting, "add"), (rnd, "sample"), (needs, "feature_values"),
               (replay, "evaluate"), (replay, "save_state"), (run_dir, "write_rows"),
               (replay, "rule_of"))}
     try:
@@ -232,7 +232,8 @@ def profile_run(n: int, eval_every: int, learning_starts: int, use_cprofile: boo
         replay.replay_steps = replay_steps
         acting.add = sec.wrap("buffer add", saved[(acting, "add")])
         rnd.sample = sec.wrap("buffer sample", saved[(rnd, "sample")])
-        needs.features = sec.wrap("features (uint8 -> float32)", saved[(needs, "features")])
+        needs.feature_values = sec.wrap("features (uint8 -> float32)",
+                                        saved[(needs, "feature_values")])
         replay.save_state = sec.wrap("checkpoint", saved[(replay, "save_state")])
         run_dir.write_rows = sec.wrap("csv", saved[(run_dir, "write_rows")])
 

@@ -1,8 +1,8 @@
 r"""Batched distances: :math:`D(\text{own}, \text{own\_second})` and :math:`D(\text{own},
-\text{shared})` for ``k`` pairs of batches at once, as the ``ot`` sharing rule takes them.
+\text{shared})` for ``P`` pairs of batches at once, as the ``ot`` sharing rule takes them.
 
-Every function takes three (k, B, F) arrays (the receivers' own batches, second own batches and
-shared batches) and returns ``(d_self, d_share)``, two (k,) float64 arrays. The sliced one takes
+Every function takes three (P, B, F) arrays (the receivers' own batches, second own batches and
+shared batches) and returns ``(d_self, d_share)``, two (P,) float64 arrays. The sliced one takes
 its directions from the caller (as POT's ``projections`` argument), so that one set of directions
 serves every pair and both distances of a pair, and a caller can draw them as it likes
 (``otshare.sharing.ot`` draws them fresh each round or from a pool). No input checks: these are
@@ -35,27 +35,27 @@ def batch_sliced(own: np.ndarray, own_second: np.ndarray, shared: np.ndarray,
 
     Parameters
     ----------
-    own, own_second, shared : float32 arrays, shape (k, B, F)
+    own, own_second, shared : float32 arrays, shape (P, B, F)
     directions : float32 array, shape (F, L)
     norms : array, shape (L,)
         The length of each column of ``directions``.
 
     Returns
     -------
-    d_self, d_share : float64 arrays, shape (k,)
+    d_self, d_share : float64 arrays, shape (P,)
         :func:`otshare.ot.sliced_wasserstein_sorted` of (own, own_second) and (own, shared)
         with the normalised directions, up to float32 rounding.
     """
-    k, b, f = own.shape
-    proj = np.empty((3, k * b, directions.shape[1]), np.float32)
+    p, b, f = own.shape
+    proj = np.empty((3, p * b, directions.shape[1]), np.float32)
     for i, x in enumerate((own, own_second, shared)):
-        np.matmul(x.reshape(k * b, f), directions, out=proj[i])
-    s = np.ascontiguousarray(proj.reshape(3 * k * b, -1).T).reshape(-1, 3, k, b)  # (L, 3, k, B)
+        np.matmul(x.reshape(p * b, f), directions, out=proj[i])
+    s = np.ascontiguousarray(proj.reshape(3 * p * b, -1).T).reshape(-1, 3, p, b)  # (L, 3, P, B)
     s.sort(axis=-1)
-    diff = s[:, 1:] - s[:, :1]  # (L, 2, k, B): own_second and shared minus own
+    diff = s[:, 1:] - s[:, :1]  # (L, 2, P, B): own_second and shared minus own
     np.abs(diff, out=diff)
-    per_direction = diff.sum(axis=-1).astype(np.float64)  # (L, 2, k)
-    d = (per_direction / norms[:, None, None]).mean(axis=0) / b  # (2, k)
+    per_direction = diff.sum(axis=-1).astype(np.float64)  # (L, 2, P)
+    d = (per_direction / norms[:, None, None]).mean(axis=0) / b  # (2, P)
     return d[0], d[1]
 
 
@@ -71,7 +71,7 @@ def per_pair(pair_distance, own: np.ndarray, own_second: np.ndarray,
 
 def batch_max_sliced(own, own_second, shared, seeds, n_candidates: int,
                      n_iter: int = 20) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`otshare.ot.max_sliced_wasserstein` of every pair; ``seeds`` (k,) the search's
+    """:func:`otshare.ot.max_sliced_wasserstein` of every pair; ``seeds`` (P,) the search's
     seed per pair, used by both of its distances."""
     from otshare.ot import max_sliced_wasserstein
 

@@ -31,7 +31,7 @@ class CDSConfig:
 
 def cds_weight(q_own: np.ndarray, q_shared: np.ndarray, quantile: float) -> np.ndarray:
     """Per-sample CDS mask: ``1[q_shared[p, b] >= quantile_q(q_own[p])]`` (NumPy's linear
-    interpolation between order statistics), shapes (k, B) in and out.
+    interpolation between order statistics), shapes (P, B) in and out (P pairs).
 
     >>> cds_weight(np.array([[0.0, 1.0, 2.0, 3.0]]), np.array([[1.4, 1.5, 1.6, -9.0]]), 0.5)
     array([[0., 1., 1., 0.]], dtype=float32)

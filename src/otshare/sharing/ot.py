@@ -76,7 +76,7 @@ class OTConfig:
 BatchDistance = Callable[
     [np.ndarray, np.ndarray, np.ndarray, np.random.Generator], tuple[np.ndarray, np.ndarray]
 ]
-"""``distance(own, own_second, shared, rng) -> (D_self, D_share)``, (k, B, F) in, (k,) out."""
+"""``distance(own, own_second, shared, rng) -> (D_self, D_share)``, (P, B, F) in, (P,) out for P pairs."""
 
 POOL_FLOATS = 1 << 24  # cap of a direction pool: 64 MiB of float32, whatever the feature size
 

@@ -1,6 +1,6 @@
 """What a sharing rule is: its inputs, its decision, the protocol it follows, its registry entry.
 
-A rule decides, once per update round and for all ``k`` (receiver, other task) pairs of that
+A rule decides, once per update round and for all ``P`` (receiver, other task) pairs of that
 round at once, how much each sample of the other task's batch (the *shared* batch) counts in
 the receiver's share update. It is an object with
 
@@ -31,11 +31,11 @@ __all__ = ["NEEDS", "Rule", "RuleEntry", "RuleInputs", "ShareDecision", "Statele
 
 
 class ShareDecision(NamedTuple):
-    """A rule's output for the k (receiver, other task) pairs of a round.
+    """A rule's output for the P (receiver, other task) pairs of a round.
 
-    ``weight`` is (k,), one weight for every sample of a pair's shared batch, or (k, B), one per
-    sample; ``d_self`` and ``d_share`` are (k,), the distances used (NaN where none), logged in
-    ``sharing.csv``. ``measured`` is (k,) or None: anything else a rule reports per pair.
+    ``weight`` is (P,), one weight for every sample of a pair's shared batch, or (P, B), one per
+    sample; ``d_self`` and ``d_share`` are (P,), the distances used (NaN where none), logged in
+    ``sharing.csv``. ``measured`` is (P,) or None: anything else a rule reports per pair.
     """
 
     weight: np.ndarray
@@ -53,21 +53,21 @@ will use). The trainer's providers (:mod:`otshare.train.needs`) compute each."""
 
 
 class RuleInputs(NamedTuple):
-    """What a rule is given for the k (receiver, other task) pairs of a round.
+    """What a rule is given for the P (receiver, other task) pairs of a round.
 
     Attributes
     ----------
-    receiver, other : int arrays, shape (k,)
+    receiver, other : int arrays, shape (P,)
         The receiving task and the task whose batch is shared, per pair.
-    own, own_second, shared : float32 arrays, shape (k, B, F)
+    own, own_second, shared : float32 arrays, shape (P, B, F)
         State features of two batches of the receiver's buffer and one of the other task's (the
-        shared batch). Shape (k, 0, 0) unless the rule needs ``features`` this round.
-    q_own, q_shared : float arrays, shape (k, B), or None
+        shared batch). Shape (P, 0, 0) unless the rule needs ``features`` this round.
+    q_own, q_shared : float arrays, shape (P, B), or None
         The receiver's online ``Q1(s, a)`` on its own batch (the transitions of ``own``) and on the
         shared batch, after the round's self update. None unless the rule needs ``q_values``.
     groups : int array, shape (n_tasks,)
         The declared group of every task of the run (each task its own group if none declared).
-    align_self, align_share : float arrays, shape (k,), or None
+    align_self, align_share : float arrays, shape (P,), or None
         ``cos(g_own, g_second)`` and ``cos(g_own, g_shared)``: ``g_x`` is the gradient of the
         receiver's critic loss (every weight 1) on batch ``x`` with respect to its critic's
         parameters, after the round's self update; ``own`` is the batch of that self update,
@@ -91,8 +91,8 @@ def rule_inputs(own, own_second, shared, receiver=None, other=None, q_own=None, 
                 groups=None, align_self=None, align_share=None) -> RuleInputs:
     """:class:`RuleInputs` with defaults for what is not given: pairs ``(0, 1), (1, 2), ...``,
     no Q-values or alignments, every task its own group."""
-    k = len(own)
-    receiver = np.arange(k) if receiver is None else np.asarray(receiver)
+    pairs = len(own)
+    receiver = np.arange(pairs) if receiver is None else np.asarray(receiver)
     other = (receiver + 1) if other is None else np.asarray(other)
     if groups is None:
         groups = np.arange(max(int(receiver.max(initial=0)), int(other.max(initial=0))) + 1)
@@ -162,9 +162,9 @@ class RuleEntry:
         return None if self.options_field is None else getattr(config, self.options_field)
 
 
-def no_distances(k: int) -> tuple[np.ndarray, np.ndarray]:
-    """``d_self`` and ``d_share`` of a rule that measures none: NaN for each of ``k`` pairs."""
-    return np.full(k, np.nan), np.full(k, np.nan)
+def no_distances(pairs: int) -> tuple[np.ndarray, np.ndarray]:
+    """``d_self`` and ``d_share`` of a rule that measures none: NaN for each of ``pairs`` pairs."""
+    return np.full(pairs, np.nan), np.full(pairs, np.nan)
 
 
 def decide(rule: Rule, inputs: RuleInputs, rng: np.random.Generator,

@@ -21,7 +21,7 @@ from otshare.train.steps import to_batch
 if TYPE_CHECKING:
     from otshare.train.round import RoundContext
 
-__all__ = ["PROVIDERS", "Draw", "feature_field", "features", "rule_inputs_for"]
+__all__ = ["PROVIDERS", "Draw", "feature_field", "feature_values", "rule_inputs_for"]
 
 
 class Draw(NamedTuple):
@@ -43,7 +43,7 @@ def feature_field(kind: str) -> str:
     return "position" if kind == "position" else "obs"
 
 
-def features(values: np.ndarray, kind: str) -> np.ndarray:
+def feature_values(values: np.ndarray, kind: str) -> np.ndarray:
     """(tasks, B, F) float32 features from a sampled ``feature_field(kind)`` array."""
     if kind == "position":
         if np.isnan(values).any():
@@ -62,10 +62,10 @@ def provide_features(state, ctx: RoundContext, draw: Draw, share_batches) -> dic
     field = feature_field(kind)
     tasks = np.concatenate([np.arange(n)] * k)
     second = sample_field(state.buffers, field, tasks, ctx.hp.batch_size, state.rng)
-    own = features(getattr(draw.own, field), kind)
+    own = feature_values(getattr(draw.own, field), kind)
     return {"own": np.concatenate([own] * k) if k > 1 else own,
-            "own_second": features(second, kind),
-            "shared": features(getattr(draw.shared, field), kind)}
+            "own_second": feature_values(second, kind),
+            "shared": feature_values(getattr(draw.shared, field), kind)}
 
 
 def provide_q_values(state, ctx: RoundContext, draw: Draw, share_batches) -> dict:
