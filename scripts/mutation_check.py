@@ -4,8 +4,8 @@ tests catch.
 
 Each mutation in the list (default ``tests/mutations.toml``) names a file, an exact piece of one
 line (``find``, which must occur exactly once in that file), what to put instead (``replace``)
-and the tests to run. For each, the project's ``src``, ``tests``, ``scripts``, ``benchmarks`` and
-``pyproject.toml`` are copied to a temporary folder, the one change is made there, and pytest
+and the tests to run. For each, the project's ``src``, ``tests``, ``scripts``, ``benchmarks``,
+``docs`` (tests read its pages), ``mkdocs.yml`` and ``pyproject.toml`` are copied to a temporary folder, the one change is made there, and pytest
 runs the listed tests against the copy (``PYTHONPATH`` puts the copy's ``src`` first, also for
 the CLI subprocesses the tests start). A mutation is *caught* when those tests fail, *survived*
 when they pass. First the tests run once on an unchanged copy: they must pass there, or a
@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-COPIED = ("src", "tests", "scripts", "benchmarks", "pyproject.toml")
+COPIED = ("src", "tests", "scripts", "benchmarks", "docs", "mkdocs.yml", "pyproject.toml")
 
 
 @dataclass(frozen=True)
