@@ -556,7 +556,6 @@ def _train_default(argv: list[str]) -> TrainConfig:
 
     from otshare.agents.settings import learner_setting
     from otshare.config import load_config
-    from otshare.experiments import registry
 
     command = _command(argv)
     if command is None:
