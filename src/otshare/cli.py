@@ -40,6 +40,7 @@ from otshare.experiments import registry
 from otshare.experiments.comparison import PER_RUN
 from otshare.experiments.runner import SINGLE_THREAD_XLA
 from otshare.sharing import RULES
+from otshare.sharing.registry import rules_help
 
 
 # --------------------------------------------------------------------------- generated help
@@ -57,8 +58,8 @@ def _either(names: Iterable[str]) -> str:
 
 RULES_HELP = ", ".join(RULES)
 """The sharing rules (the keys of :data:`otshare.sharing.RULES`), as the help lists them."""
-SHARING_HELP = (f"Sharing rule: {RULES_HELP} (what each weighs: docs/train.md); none trains "
-                "each task alone.")
+SHARING_HELP = f"Sharing rule. {rules_help()} (docs/train.md)."
+"""Every registered rule with its one-line summary (``RuleEntry.summary``)."""
 ALGO_HELP = (f"Learner: {_either(k for k, v in LEARNERS.items() if v.shares)} (with sharing), or "
              f"{_either(k for k, v in LEARNERS.items() if not v.shares)} (each task alone, no "
              "sharing); otshare.agents.registry.")

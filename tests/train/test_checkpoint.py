@@ -423,3 +423,21 @@ def test_evaluate_reads_a_pickled_rollout_learner_with_allow_pickle_as_the_new_f
                    "--json")
     assert proc.returncode == 0, proc.stderr
     assert f"{want[0].mean_return:.3f}"[:4] in proc.stdout or '"mean_return"' in proc.stdout
+
+
+def test_a_pickle_naming_a_class_that_has_moved_says_so(tmp_path, monkeypatch):
+    # an earlier otshare pickled the align rule's state as otshare.train.round.AlignMemory,
+    # which no longer exists: the message says that, not that the file is damaged
+    from otshare.train import round as round_
+    from otshare.train.run_dir import load_pickle
+
+    class AlignMemory:  # the class as it was, put where it was while pickling
+        pass
+
+    AlignMemory.__module__, AlignMemory.__qualname__ = round_.__name__, "AlignMemory"
+    monkeypatch.setattr(round_, "AlignMemory", AlignMemory, raising=False)
+    path = tmp_path / "checkpoint.pkl"
+    path.write_bytes(pickle.dumps({"align_memory": AlignMemory()}))
+    monkeypatch.delattr(round_, "AlignMemory")
+    with pytest.raises(DamagedFile, match="holds a class this otshare no longer has"):
+        load_pickle(path, "restart the run", allow_pickle=True)

@@ -285,8 +285,11 @@ def load_pickle(path: Path, what_to_do: str, allow_pickle: bool) -> Any:
     try:
         with Path(path).open("rb") as fh:
             return pickle.load(fh)
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError,
-            ValueError, TypeError, KeyError, OSError) as err:
+    except (AttributeError, ImportError) as err:  # e.g. a rule state class that has moved
+        raise DamagedFile(f"{path} holds a class this otshare no longer has ({err}); "
+                          f"{what_to_do}") from None
+    except (pickle.UnpicklingError, EOFError, IndexError, ValueError, TypeError, KeyError,
+            OSError) as err:
         raise DamagedFile(f"{path} is damaged ({type(err).__name__}: {err}); "
                           f"{what_to_do}") from None
 
