@@ -28,6 +28,7 @@ __all__ = [
     "MIN_SIZE",
     "UP",
     "GoalRoomEnv",
+    "check_room_args",
     "default_start",
     "goal_cell",
     "make_room",
@@ -97,9 +98,10 @@ def default_start(width: int, height: int) -> tuple[int, int]:
     return (width // 2, height // 2)
 
 
-def _check_room_args(
+def check_room_args(
     goal: str, size: int, start: tuple[int, int], start_dir: int, max_steps: int
 ) -> None:
+    """``UserError`` naming the first argument of a room (:class:`GoalRoomEnv`) out of range."""
     if not isinstance(size, int) or size < MIN_SIZE:
         raise UserError(
             f"size={size!r} is too small; allowed: an integer >= {MIN_SIZE} (outer walls included, "
@@ -156,7 +158,7 @@ class GoalRoomEnv(MiniGridEnv):
     ):
         start = default_start(size, size) if agent_start_pos is None else tuple(agent_start_pos)
         max_steps = 4 * size**2 if max_steps is None and isinstance(size, int) else max_steps
-        _check_room_args(goal, size, start, agent_start_dir, max_steps)
+        check_room_args(goal, size, start, agent_start_dir, max_steps)
         self.goal = goal
         self.goal_pos = goal_cell(goal, size, size)
         self.agent_start_pos = start
