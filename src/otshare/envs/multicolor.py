@@ -35,6 +35,7 @@ __all__ = [
     "MIN_GOALS",
     "MULTICOLOR_ID",
     "MultiColorRoomEnv",
+    "check_multicolor_args",
     "Task",
     "goal_colors",
     "make_multicolor",
@@ -87,7 +88,8 @@ def min_size(n_goals: int) -> int:
     return side + 2
 
 
-def _check_args(n_goals: int, target_color: str, size: int, max_steps: int) -> None:
+def check_multicolor_args(n_goals: int, target_color: str, size: int, max_steps: int) -> None:
+    """``UserError`` naming the first argument of a multi-colour room out of range."""
     colors = goal_colors(n_goals)
     if target_color not in colors:
         allowed = ", ".join(map(repr, colors))
@@ -133,7 +135,7 @@ class MultiColorRoomEnv(MiniGridEnv):
         wrong_goal_ends: bool = False,
         **kwargs: Any,
     ):
-        _check_args(n_goals, target_color, size, max_steps)
+        check_multicolor_args(n_goals, target_color, size, max_steps)
         if not isinstance(wrong_goal_ends, bool):
             raise UserError(f"wrong_goal_ends={wrong_goal_ends!r} is invalid; allowed: True or False")
         self.wrong_goal_ends = wrong_goal_ends
@@ -243,5 +245,5 @@ def multicolor_tasks(k: int, n_goals: int | None = None, **kwargs: Any) -> list[
         raise UserError("target_color is set per task by multicolor_tasks; do not pass it")
     tasks = [Task(MULTICOLOR_ID, {"n_goals": n_goals, "target_color": c, **kwargs}) for c in colors[:k]]
     size, max_steps = kwargs.get("size", DEFAULT_SIZE), kwargs.get("max_steps", DEFAULT_MAX_STEPS)
-    _check_args(n_goals, colors[0], size, max_steps)  # fail here, not at make time
+    check_multicolor_args(n_goals, colors[0], size, max_steps)  # fail here, not at make time
     return tasks
