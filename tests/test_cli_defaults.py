@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from otshare import cli
+from otshare import cli, cli_defaults
 from otshare.agents.settings import LEARNER_SETTINGS
 from otshare.sharing import RECOMMENDED
 
@@ -14,8 +14,8 @@ MINIGRID = ["MiniGrid-Empty-5x5-v0", "MiniGrid-Empty-Random-5x5-v0"]
 
 
 def _defaults(*argv):
-    cli._DEFAULT_NOTE.clear()
-    return cli._train_default(list(argv)), list(cli._DEFAULT_NOTE)
+    cli_defaults.DEFAULT_NOTE.clear()
+    return cli_defaults.train_default(list(argv)), list(cli_defaults.DEFAULT_NOTE)
 
 
 def test_the_rooms_get_sac_stable_and_train_gets_the_recommended_rule():
