@@ -68,9 +68,9 @@ def _network(cfg) -> None:
 @dataclasses.dataclass(frozen=True)
 class ReplaySettings:
     """The replay settings every replay learner (SAC, DQN) takes: its buffer, how it draws from
-    it and when it updates. The trainer (:mod:`otshare.train.round`), the config checks and
-    compare's cost columns read these fields and nothing else of a learner's hyper-parameters
-    (but ``gamma``, the discount the n-step rows carry). A learner's hyper-parameters are a
+    it, when it updates and the discount its n-step rows carry. The trainer
+    (:mod:`otshare.train.round`), the config checks and compare's cost columns read these
+    fields and nothing else of a learner's hyper-parameters. A learner's hyper-parameters are a
     subclass; it may give other defaults (DQN does)."""
 
     buffer_size: int = 10_000
@@ -89,6 +89,8 @@ class ReplaySettings:
     """Rewards summed before bootstrapping: 1 is the one-step target (thesis); n > 1 the n-step return, cut at episode ends (used by trainers)."""
     count_bonus: float = 0.0
     """Scale beta of the count-based exploration bonus beta / sqrt(N(s')) added to every stored reward (Tang et al. 2017; otshare.train.novelty); 0: none (used by trainers)."""
+    gamma: float = 0.99
+    """Discount factor (also of the n-step returns the buffer stores)."""
 
     def check_replay(self) -> None:
         """``UserError`` naming the first replay setting out of range."""
@@ -120,8 +122,6 @@ class SACConfig(ReplaySettings):
     """Discrete-SAC hyper-parameters (the replay settings first); defaults are the thesis's
     Table 4.5."""
 
-    gamma: float = 0.99
-    """Discount factor."""
     q_lr: float = 2e-3
     """Adam step size of the twin critics."""
     policy_lr: float = 2e-3
@@ -227,8 +227,6 @@ class DQNConfig(ReplaySettings):
     batch_size: int = 64
     learning_starts: int = 1_000
     n_step: int = 3
-    gamma: float = 0.99
-    """Discount factor."""
     learning_rate: float = 5e-4
     """Adam step size."""
     adam_eps: float = 1.5e-4

@@ -15,7 +15,7 @@ A learner is a module of pure functions on typed state (``otshare.agents.sac``,
     (a checkpoint's stacked states, written by an earlier otshare, in the module's current layout;
     :func:`restore_states`); its hyper-parameters are a subclass of
     :class:`~otshare.agents.config.ReplaySettings` (the buffer, batch, warm-up, replay ratio,
-    envs per task, n-step and count bonus), with ``gamma``.
+    envs per task, n-step, count bonus and discount).
 ``rollout`` (on-policy; each task alone, no sharing)
     trained task by task (:mod:`otshare.train.onpolicy`). The module provides ``init``, ``act``,
     ``act_step(state, obs, key, t) -> (action, log_prob, value)``, ``Rollout`` and

@@ -6,8 +6,9 @@ shared batches) and returns ``(d_self, d_share)``, two (P,) float64 arrays. The 
 its directions from the caller (as POT's ``projections`` argument), so that one set of directions
 serves every pair and both distances of a pair, and a caller can draw them as it likes
 (``otshare.sharing.ot`` draws them fresh each round or from a pool). No input checks: these are
-the training path's kernels; each equals the checked library function of this package on every
-pair (tests/ot/test_batched.py).
+the training path's kernels; each equals, pair by pair, the checked library function of this
+package or POT with the same settings (tests/ot/test_batched.py); the max-sliced search runs
+20 iterations, where :func:`otshare.ot.max_sliced_wasserstein` defaults to more.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def batch_sliced(own: np.ndarray, own_second: np.ndarray, shared: np.ndarray,
     SW_1 along :math:`g_l` is :math:`|g_l|` times SW_1 along :math:`g_l / |g_l|`, so a caller
     may pass unnormalised Gaussian columns and their norms (L divisions instead of a pass over
     the (F, L) matrix), or unit vectors and ones. Each pair's own batch is projected and sorted
-    once for both of its distances; the 3k batches are projected straight into one (3kB, L)
+    once for both of its distances; the 3P batches are projected straight into one (3PB, L)
     array, sorted along contiguous rows (sorting a strided view was 2.5x slower), and the
     absolute differences summed in float32 (pairwise), then averaged in float64.
 
@@ -100,6 +101,7 @@ def batch_sinkhorn(own, own_second, shared, relative_reg: float) -> tuple[np.nda
 
 
 def _w1(x: np.ndarray, y: np.ndarray) -> float:
+    """:func:`otshare.ot.wasserstein` of two uniform (B, F) batches without its input checks."""
     import ot
 
     a = np.full(x.shape[0], 1.0 / x.shape[0])
