@@ -1,0 +1,1 @@
+"""The fused training path: a window of rounds as one compiled program."""
