@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["batch_exact", "batch_max_sliced", "batch_sinkhorn", "batch_sliced", "per_pair"]
+__all__ = ["batch_exact", "batch_max_sliced", "batch_sinkhorn", "batch_sliced", "batch_sliced_jax",
+           "per_pair"]
 
 
 def batch_sliced(own: np.ndarray, own_second: np.ndarray, shared: np.ndarray,
@@ -57,6 +58,24 @@ def batch_sliced(own: np.ndarray, own_second: np.ndarray, shared: np.ndarray,
     np.abs(diff, out=diff)
     per_direction = diff.sum(axis=-1).astype(np.float64)  # (L, 2, P)
     d = (per_direction / norms[:, None, None]).mean(axis=0) / b  # (2, P)
+    return d[0], d[1]
+
+
+def batch_sliced_jax(own, own_second, shared, directions, norms):
+    """:func:`batch_sliced` in JAX, jittable and vmap-able: the same SW_1 of every pair along
+    the columns of ``directions`` (F, L), divided by their lengths ``norms`` (L,). The
+    projections are taken at full float32 precision (no reduced-precision matmul on GPUs).
+
+    Returns ``(d_self, d_share)``, two float32 (P,) JAX arrays.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    batches = jnp.stack([own, own_second, shared])  # (3, P, B, F)
+    proj = jnp.matmul(batches, directions, precision=jax.lax.Precision.HIGHEST)  # (3, P, B, L)
+    s = jnp.sort(proj, axis=2)
+    per_direction = jnp.abs(s[1:] - s[:1]).mean(axis=2)  # (2, P, L)
+    d = (per_direction / norms).mean(axis=-1)  # (2, P)
     return d[0], d[1]
 
 

@@ -7,7 +7,8 @@ features of two batches of the receiver's own buffer and of the shared batch, th
 Q-values on its own and on the shared batch, the alignment of its critic gradients, the run's
 declared task groups. The protocol (:mod:`otshare.sharing.protocol`): a rule has ``needs``,
 ``init_state(n_tasks)``, ``needs_now(state, receivers, others)`` and is called as
-``rule(inputs, state, rng) -> (ShareDecision, state)``.
+``rule(inputs, state, rng) -> (ShareDecision, state)``. A rule's entry may also give its
+decision as a pure JAX function (``RuleEntry.fused``, a :class:`FusedRule`).
 
 One module per rule, each holding its options and its state:
 
@@ -29,6 +30,7 @@ from otshare.sharing.cds import CDSConfig
 from otshare.sharing.ot import DISTANCES, OTConfig
 from otshare.sharing.protocol import (
     NEEDS,
+    FusedRule,
     Rule,
     RuleEntry,
     RuleInputs,
@@ -47,5 +49,6 @@ from otshare.sharing.registry import (
 )
 
 __all__ = ["CONSTANT_WEIGHT_RULES", "DISTANCES", "NEEDS", "RECOMMENDED", "RULES", "AlignConfig",
-           "CDSConfig", "OTConfig", "Rule", "RuleEntry", "RuleInputs", "ShareDecision",
-           "Stateless", "check_rule", "decide", "make_rule", "rule_inputs", "rule_of"]
+           "CDSConfig", "FusedRule", "OTConfig", "Rule", "RuleEntry", "RuleInputs",
+           "ShareDecision", "Stateless", "check_rule", "decide", "make_rule", "rule_inputs",
+           "rule_of"]

@@ -10,9 +10,17 @@ import numpy as np
 
 from otshare import checks
 from otshare.errors import UserError
-from otshare.sharing.protocol import RuleEntry, RuleInputs, ShareDecision, Stateless, no_distances
+from otshare.sharing.protocol import (
+    FusedRule,
+    RuleEntry,
+    RuleInputs,
+    ShareDecision,
+    Stateless,
+    no_distances,
+    no_distances_jax,
+)
 
-__all__ = ["CDS", "CDSConfig", "cds_weight"]
+__all__ = ["CDS", "CDSConfig", "cds_fused", "cds_weight", "cds_weight_jax"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +49,15 @@ def cds_weight(q_own: np.ndarray, q_shared: np.ndarray, quantile: float) -> np.n
     return (q_shared >= threshold).astype(np.float32)
 
 
+def cds_weight_jax(q_own, q_shared, quantile: float):
+    """:func:`cds_weight` in JAX (``jnp.quantile``'s linear method, as NumPy's), float32
+    (P, B)."""
+    import jax.numpy as jnp
+
+    threshold = jnp.quantile(q_own, quantile, axis=-1, keepdims=True)
+    return (q_shared >= threshold).astype(jnp.float32)
+
+
 def cds_rule(options: CDSConfig | None) -> Stateless:
     quantile = (options or CDSConfig()).quantile
 
@@ -51,6 +68,17 @@ def cds_rule(options: CDSConfig | None) -> Stateless:
     return Stateless(decide, frozenset({"q_values"}))
 
 
+def cds_fused(options: CDSConfig | None) -> FusedRule:
+    """:func:`cds_rule` as a JAX function (:class:`FusedRule`)."""
+    quantile = (options or CDSConfig()).quantile
+
+    def decide(inputs: RuleInputs, key) -> ShareDecision:
+        weight = cds_weight_jax(inputs.q_own, inputs.q_shared, quantile)
+        return ShareDecision(weight, *no_distances_jax(weight.shape[0]))
+
+    return FusedRule(decide, frozenset({"q_values"}))
+
+
 CDS = RuleEntry("cds", "per sample: 1 where the receiver's Q is above its own batch's quantile "
                 "(Conservative Data Sharing)", make=cds_rule, options_field="cds",
-                colour="tab:green")
+                colour="tab:green", fused=cds_fused)

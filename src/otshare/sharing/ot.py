@@ -12,19 +12,20 @@ best partner so far (:func:`partner_normalised`).
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Literal, NamedTuple
+from collections.abc import Callable
+from typing import Literal, NamedTuple
 
 import numpy as np
 
 from otshare import checks
 from otshare.errors import UserError
-from otshare.sharing.protocol import RuleEntry, RuleInputs, ShareDecision
+from otshare.sharing.protocol import FusedRule, RuleEntry, RuleInputs, ShareDecision
 
-# POT and otshare.ot are imported when a rule is made: the command line builds OTConfig
-# without them (``otshare --help`` stays fast).
+# POT, otshare.ot and JAX are imported when a rule is made or run: the command line builds
+# OTConfig without them (``otshare --help`` stays fast).
 
-__all__ = ["DISTANCES", "OT", "OTConfig", "OTRule", "PairHistory", "fold_history",
-           "ot_weight", "partner_normalised"]
+__all__ = ["DISTANCES", "OT", "OTConfig", "OTRule", "PairHistory", "fold_history", "ot_fused",
+           "ot_weight", "ot_weight_jax", "partner_normalised"]
 
 DistanceName = Literal["sliced", "max_sliced", "sinkhorn", "exact"]
 Features = Literal["obs", "position"]
@@ -168,6 +169,15 @@ def ot_weight(d_self: np.ndarray, d_share: np.ndarray, max_weight: float) -> np.
     return np.where(d_share > 0, np.clip(d_self / safe, 0.0, max_weight), max_weight)
 
 
+def ot_weight_jax(d_self, d_share, max_weight: float):
+    """:func:`ot_weight` in JAX, float32."""
+    import jax.numpy as jnp
+
+    safe = jnp.where(d_share > 0, d_share, 1.0)
+    ratio = jnp.clip(d_self / safe, 0.0, max_weight)
+    return jnp.where(d_share > 0, ratio, max_weight).astype(jnp.float32)
+
+
 def partner_normalised(weight: np.ndarray, receiver: np.ndarray, history: np.ndarray,
                        max_weight: float) -> np.ndarray:
     """``max_weight * w / max(w, max_j history[i, j])`` per pair (receiver ``i``, weight ``w``):
@@ -257,5 +267,34 @@ class OTRule:
         return ShareDecision(normalised, d_self, d_share, weight), state
 
 
+def ot_fused(options: OTConfig | None) -> FusedRule | None:
+    """The ``ot`` rule as a JAX function for the options where it is one: the sliced distance
+    with fresh directions (``direction_pool=0``) and the thesis weight (``normalise="none"``);
+    None for the others (a pool or the partner history lives on the host, the other distances
+    have no JAX batch form here).
+
+    Each call draws ``n_projections`` Gaussian columns (F, L) from its key, shared by every
+    pair and both distances, and divides by their norms (:func:`direction_source`'s default).
+    """
+    config = options or OTConfig()
+    if config.distance != "sliced" or config.direction_pool != 0 or config.normalise != "none":
+        return None
+    n_projections, max_weight = config.n_projections, config.max_weight
+
+    def decide(inputs: RuleInputs, key) -> ShareDecision:
+        import jax
+        import jax.numpy as jnp
+
+        from otshare.ot.batched import batch_sliced_jax
+
+        g = jax.random.normal(key, (inputs.own.shape[-1], n_projections), jnp.float32)
+        norms = jnp.linalg.norm(g, axis=0)
+        d_self, d_share = batch_sliced_jax(inputs.own, inputs.own_second, inputs.shared, g, norms)
+        return ShareDecision(ot_weight_jax(d_self, d_share, max_weight), d_self, d_share)
+
+    return FusedRule(decide, frozenset({"features"}), config.features)
+
+
 OT = RuleEntry("ot", "w = clip(D_self / D_share, 0, max_weight), OT distances of state batches "
-               "(thesis Algorithm 6)", make=OTRule, options_field="ot", colour="tab:blue")
+               "(thesis Algorithm 6)", make=OTRule, options_field="ot", colour="tab:blue",
+               fused=ot_fused)

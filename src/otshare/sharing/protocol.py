@@ -16,18 +16,21 @@ the receiver's share update. It is an object with
 
 A rule's :class:`RuleEntry` (one line in :mod:`otshare.sharing.registry`) names it, says where
 its options live in :class:`~otshare.config.TrainConfig`, what the reports may assume (a
-constant weight), what it requires of a config (``check``), and how to make it.
+constant weight), what it requires of a config (``check``), how to make it, and optionally
+its decision as a pure JAX function (``fused``, a :class:`FusedRule`) for a training path that
+compiles many rounds into one program.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, NamedTuple, Protocol
+from collections.abc import Callable
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-__all__ = ["NEEDS", "Rule", "RuleEntry", "RuleInputs", "ShareDecision", "Stateless", "decide",
-           "no_distances", "rule_inputs"]
+__all__ = ["NEEDS", "FusedRule", "Rule", "RuleEntry", "RuleInputs", "ShareDecision", "Stateless",
+           "decide", "no_distances", "no_distances_jax", "rule_inputs"]
 
 
 class ShareDecision(NamedTuple):
@@ -135,6 +138,28 @@ class Stateless:
         return self.decide(inputs, rng), state
 
 
+class FusedRule(NamedTuple):
+    """A rule's decision as a pure JAX function, for the fused training path (one compiled
+    program for a window of update rounds, vmapped over seeds).
+
+    ``decide(inputs, key) -> ShareDecision``: ``inputs`` a :class:`RuleInputs` of JAX arrays
+    (``receiver``, ``other``, ``groups`` int; ``own``, ``own_second``, ``shared`` float32
+    (P, B, F); ``q_own``, ``q_shared`` float32 (P, B); the alignments None), ``key`` a JAX PRNG
+    key for a rule that draws. It returns JAX arrays: ``weight`` float32 (P,) or (P, B),
+    ``d_self`` and ``d_share`` float32 (P,) (NaN where none measured), ``measured`` None. It
+    keeps no state and must be jittable and vmap-able (no host calls, no Python branches on
+    values).
+
+    ``needs`` is the subset of :data:`NEEDS` it reads; only ``features`` and ``q_values`` are
+    allowed here (the fused path computes no ``alignment``). ``features`` is, for a rule that
+    needs ``features``, which (``obs`` or ``position``), as :attr:`Rule.features`.
+    """
+
+    decide: Callable
+    needs: frozenset = frozenset()
+    features: str = "obs"
+
+
 @dataclasses.dataclass(frozen=True)
 class RuleEntry:
     """A rule as the registry knows it: what every part of otshare reads about a rule."""
@@ -156,6 +181,10 @@ class RuleEntry:
     rule requires (e.g. declared task groups)."""
     colour: str = "tab:brown"
     """The rule's colour in every figure of the reports."""
+    fused: Callable[[Any], FusedRule | None] | None = None
+    """``fused(options)``: the rule's JAX form (:class:`FusedRule`) for these options, or None
+    where these options need the host (the fused path then is not taken). None for a rule
+    without a JAX form."""
 
     def options(self, config: Any) -> Any:
         """The rule's options in ``config`` (None if it has none)."""
@@ -165,6 +194,13 @@ class RuleEntry:
 def no_distances(pairs: int) -> tuple[np.ndarray, np.ndarray]:
     """``d_self`` and ``d_share`` of a rule that measures none: NaN for each of ``pairs`` pairs."""
     return np.full(pairs, np.nan), np.full(pairs, np.nan)
+
+
+def no_distances_jax(pairs: int):
+    """:func:`no_distances` as float32 JAX arrays, for a :class:`FusedRule`."""
+    import jax.numpy as jnp
+
+    return jnp.full(pairs, jnp.nan, jnp.float32), jnp.full(pairs, jnp.nan, jnp.float32)
 
 
 def decide(rule: Rule, inputs: RuleInputs, rng: np.random.Generator,
