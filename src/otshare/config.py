@@ -145,6 +145,8 @@ class TrainConfig:
     """Other task j of each share update: random (one other task, uniform, each update) or all (every other task, one share update each)."""
     share_update: Literal["separate", "mixed"] = "separate"
     """How a receiver learns from the shared batches: separate (Algorithm 6: its update on its own batch, then one update per shared batch with the rule's weights) or mixed (one update on one batch of batch_size rows, its own and an equal part of each shared batch's, the shared rows weighted by the rule, as CDS and UDS mix shared data into the batch: as many updates and rows as none makes)."""
+    engine: Literal["auto", "fused", "python"] = "auto"
+    """How the rounds run: auto (compiled in JAX where every part has a JAX form: otshare's rooms, a replay learner with one env per task, a rule with a JAX form; else on the host), fused (require the JAX path), python (the host path: MiniGrid in Python, one jitted update call per round)."""
     ot: OTConfig = OTConfig()
     """Options of the ot rule."""
     cds: CDSConfig = CDSConfig()
@@ -188,6 +190,8 @@ class TrainConfig:
             raise UserError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
         if self.share_with not in ("random", "all"):
             raise UserError(f"share_with must be random or all; got {self.share_with!r}")
+        if self.engine not in ("auto", "fused", "python"):
+            raise UserError(f"engine must be auto, fused or python; got {self.engine!r}")
         if self.share_update not in ("separate", "mixed"):
             raise UserError(f"share_update must be separate or mixed; got {self.share_update!r}")
         if self.share_reward not in REWARD_LABELS:

@@ -171,6 +171,7 @@ def _two_room_run(total_steps):
 
     return TrainConfig(tasks=("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"), algo="dqn",
                        sharing="full", total_steps=total_steps, eval_every=100, eval_episodes=1,
+                       engine="python",  # the host path's run state is read back
                        dqn=dqn.DQNConfig(buffer_size=300, batch_size=16, learning_starts=40,
                                          exploration_updates=100))
 

@@ -19,7 +19,7 @@ from otshare.experiments.runner import RunSpec, run_all
 
 out = Path(sys.argv[1])
 cfg = TrainConfig(tasks=("OTShare/Room-Left-v0", "OTShare/Room-Right-v0"), total_steps=400_000,
-                  eval_every=50, eval_episodes=1,
+                  eval_every=50, eval_episodes=1, engine="python",
                   sac=SACConfig(buffer_size=1000, batch_size=16, learning_starts=20))
 run_all([RunSpec(f"r{i}", cfg, out / f"r{i}") for i in range(4)], workers=2, progress=False)
 """

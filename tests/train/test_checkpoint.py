@@ -253,7 +253,8 @@ def test_an_env_that_does_not_repeat_itself_is_not_replayed():
 def _room_config(**change) -> TrainConfig:
     return TrainConfig(tasks=ROOMS, sharing="full", seed=3, total_steps=2 * 240, eval_every=60,
                        eval_episodes=1, sac=SACConfig(buffer_size=200, batch_size=8,
-                                                      learning_starts=30), **change)
+                                                      learning_starts=30),
+                       **{"engine": "python", **change})  # the host path's envs are replayed
 
 
 class Killed(Exception):
@@ -343,7 +344,8 @@ def _pickled_folder(root: Path, config: TrainConfig, marker: Path) -> RunPaths:
 def test_a_pickled_folder_is_refused_without_allow_pickle_and_runs_nothing(tmp_path, algo):
     marker = tmp_path / "ran"
     config = TrainConfig(tasks=ROOMS, algo=algo, sharing="none", total_steps=64, eval_every=32,
-                         ppo=PPOConfig(num_steps=32), sac=SACConfig(learning_starts=8))
+                         ppo=PPOConfig(num_steps=32), sac=SACConfig(learning_starts=8),
+                         engine="python")  # pickled folders are the host path's
     paths = _pickled_folder(tmp_path / "run", config, marker)
     assert paths.started()
     pickled = paths.pickled_checkpoint if algo == "sac" else paths.pickled_learner_state(0)
@@ -363,7 +365,7 @@ def test_a_pickled_folder_is_refused_without_allow_pickle_and_runs_nothing(tmp_p
 def test_the_command_line_refuses_a_pickled_folder_in_one_line_and_names_the_flag(tmp_path,
                                                                                   otshare):
     marker = tmp_path / "ran"
-    paths = _pickled_folder(tmp_path / "run", TrainConfig(tasks=ROOMS), marker)
+    paths = _pickled_folder(tmp_path / "run", TrainConfig(tasks=ROOMS, engine="python"), marker)
     for args in (("train", "--resume", paths.root), ("evaluate", paths.root)):
         proc = otshare(*args)
         lines = proc.stderr.strip().splitlines()

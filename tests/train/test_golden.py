@@ -100,7 +100,8 @@ def _cases():
     three = ("OTShare/EmptyRoom-TopLeft-v0", "OTShare/EmptyRoom-TopRight-v0",
              "OTShare/EmptyRoom-BottomRight-v0")
     sac = SACConfig(buffer_size=300, batch_size=16, learning_starts=40)
-    base = TrainConfig(tasks=rooms, total_steps=320, eval_every=80, eval_episodes=2, sac=sac)
+    base = TrainConfig(tasks=rooms, total_steps=320, eval_every=80, eval_episodes=2, sac=sac,
+                       engine="python")  # the host path is what these values guard
     return {
         "sac-none": dataclasses.replace(base, sharing="none"),
         "sac-full": dataclasses.replace(base, sharing="full"),

@@ -43,7 +43,7 @@ def _stored(scale: float, tmp_path, steps: int = 300):
     """A storage-only run (no update) of two rooms; its state at the end."""
     config = checks.unchecked(
         TrainConfig, tasks=ROOMS, sharing="none", algo="dqn", seed=3,
-        total_steps=2 * steps, eval_every=steps, eval_episodes=1,
+        total_steps=2 * steps, eval_every=steps, eval_episodes=1, engine="python",
         dqn=DQNConfig(buffer_size=1024, batch_size=4, learning_starts=10**6, n_step=1,
                       count_bonus=scale))
     seen = []

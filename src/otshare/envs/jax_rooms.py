@@ -9,7 +9,8 @@ constant :class:`JaxRoom` (close over it: its fields choose code paths); what ch
 :class:`RoomState`, so the functions are jittable and ``vmap``-able over states, and an episode
 can run inside a compiled program. A corner room is a room with one green goal and a fixed
 layout; the multi-colour room draws its goals' cells, the agent's cell and heading at every
-reset, as MiniGrid does (uniform over distinct free cells, heading uniform). The MiniGrid rooms stay the reference (rendering, heatmaps, relabelling):
+reset, as MiniGrid does (uniform over distinct free cells, heading uniform). The MiniGrid
+rooms stay the reference (rendering, heatmaps, relabelling):
 ``tests/envs/test_jax_rooms.py`` checks every step of random action sequences against them.
 
 Written here rather than taken from navix or xland-minigrid: the rooms are empty walled squares
@@ -33,8 +34,8 @@ from otshare.envs.multicolor import DEFAULT_MAX_STEPS, check_multicolor_args, go
 from otshare.envs.multicolor import DEFAULT_SIZE as MULTICOLOR_SIZE
 from otshare.envs.rooms import DEFAULT_SIZE, UP, check_room_args, default_start, goal_cell
 
-__all__ = ["JaxRoom", "RoomState", "make_jax_multicolor", "make_jax_room", "observe", "reset",
-           "step"]
+__all__ = ["JaxRoom", "RoomState", "is_jax_room", "jax_room_of", "make_jax_multicolor",
+           "make_jax_room", "observe", "reset", "step"]
 
 VIEW = 7
 """MiniGrid's default ``agent_view_size``: the side of the egocentric view."""
@@ -172,3 +173,33 @@ def step(room: JaxRoom, state: RoomState, action: jax.Array):
     truncated = step_count >= room.max_steps
     new = RoomState(pos, turned.astype(jnp.int32), step_count, state.goals)
     return new, observe(room, new), reward.astype(jnp.float32), terminated, truncated
+
+
+_ROOM_IDS = {f"OTShare/{name}-v0": goal for name, goal in (
+    ("EmptyRoom-TopLeft", "top_left"), ("EmptyRoom-TopRight", "top_right"),
+    ("EmptyRoom-BottomLeft", "bottom_left"), ("EmptyRoom-BottomRight", "bottom_right"),
+    ("Room-Left", "left"), ("Room-Right", "right"))}
+MULTICOLOR_ID = "OTShare/MultiColorRoom-v0"
+WRAPPER_DEFAULTS = {"obs": "image", "actions": "navigation"}
+"""The view and action set the JAX rooms give (``otshare.envs.wrappers.wrap_minigrid``'s)."""
+
+
+def is_jax_room(env_id: str, kwargs: dict) -> bool:
+    """Whether :func:`jax_room_of` gives a JAX form of this task (without making it)."""
+    if any(kwargs.get(name, default) != default for name, default in WRAPPER_DEFAULTS.items()):
+        return False
+    return env_id == MULTICOLOR_ID or env_id in _ROOM_IDS
+
+
+def jax_room_of(env_id: str, kwargs: dict) -> JaxRoom | None:
+    """The JAX form of the task ``gymnasium.make(env_id, **kwargs)`` makes, or None where it has
+    none: an id that is not one of the OTShare rooms, or another view or action set than the
+    default (``obs``, ``actions``). Arguments the room refuses raise as its maker does."""
+    if not is_jax_room(env_id, kwargs):
+        return None
+    kwargs = {k: v for k, v in kwargs.items() if k not in WRAPPER_DEFAULTS}
+    if env_id == MULTICOLOR_ID:
+        return make_jax_multicolor(**kwargs)
+    if env_id in _ROOM_IDS:
+        return make_jax_room(_ROOM_IDS[env_id], **kwargs)
+    return None

@@ -25,7 +25,7 @@ import numpy as np
 
 from otshare.errors import UserError
 
-__all__ = ["Transitions", "ReplayBuffers", "init_buffers", "add", "sample", "sample_field"]
+__all__ = ["Transitions", "ReplayBuffers", "check_fits", "init_buffers", "add", "sample", "sample_field"]
 
 
 class Transitions(NamedTuple):
@@ -83,6 +83,22 @@ def machine_memory() -> int | None:
         return None
 
 
+def check_fits(n_tasks: int, capacity: int, obs_shape: tuple[int, ...], obs_dtype: np.dtype,
+               info_width: int = 0, copies: int = 1) -> None:
+    """``UserError`` if ``copies`` sets of the buffers of :func:`init_buffers` (one per seed
+    of a program) would need more memory than the machine has, or the capacity is below 1."""
+    if capacity < 1:
+        raise UserError(f"buffer capacity must be >= 1, got {capacity}")
+    need = copies * buffer_bytes(n_tasks, capacity, obs_shape, obs_dtype, info_width)
+    have = machine_memory()
+    if have is not None and need > have:
+        runs = f" for each of {copies} seeds" if copies > 1 else ""
+        raise UserError(
+            f"replay buffers of {capacity} transitions for each of {n_tasks} tasks{runs} would "
+            f"need {need / 2**30:.1f} GiB, more than this machine's {have / 2**30:.1f} GiB; "
+            "lower the buffer size (e.g. --sac.buffer-size)")
+
+
 def init_buffers(
     n_tasks: int, capacity: int, obs_shape: tuple[int, ...], obs_dtype: np.dtype,
     info_width: int = 0, streams: int = 1,
@@ -90,14 +106,7 @@ def init_buffers(
     """Empty buffers; observations keep their own dtype (uint8 MiniGrid images stay 1 byte);
     ``info_width`` float32 values of relabel info per transition. ``ValueError`` if they would
     need more memory than the machine has (checked before anything is allocated)."""
-    if capacity < 1:
-        raise UserError(f"buffer capacity must be >= 1, got {capacity}")
-    need, have = buffer_bytes(n_tasks, capacity, obs_shape, obs_dtype, info_width), machine_memory()
-    if have is not None and need > have:
-        raise UserError(
-            f"replay buffers of {capacity} transitions for each of {n_tasks} tasks would need "
-            f"{need / 2**30:.1f} GiB, more than this machine's {have / 2**30:.1f} GiB; lower "
-            "the buffer size (e.g. --sac.buffer-size)")
+    check_fits(n_tasks, capacity, obs_shape, obs_dtype, info_width)
     shape = (n_tasks, capacity)
     data = Transitions(
         obs=np.zeros(shape + tuple(obs_shape), obs_dtype),

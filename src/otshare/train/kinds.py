@@ -17,16 +17,20 @@ from typing import Any, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from otshare.agents.networks import spec_from_spaces
 from otshare.agents.registry import learner_of, restore_states
+from otshare.envs.jax_rooms import VIEW
 from otshare.sharing.labels import Relabel
 from otshare.train import checkpoint, run_dir
+from otshare.train.buffer import check_fits
 from otshare.train.onpolicy import run_rollout
 from otshare.train.replay import run_replay
 from otshare.train.run_dir import DamagedFile, RunPaths, load_pickle
 from otshare.train.state import RunState, init_state, load_state
 from otshare.train.tasks import check_run, make_task_env, relabel_of
+from otshare.errors import UserError
 from otshare.train.writers import Callback
 
 __all__ = ["KINDS", "LearnerKind", "RunStart", "fresh_learner", "kind_of"]
@@ -156,10 +160,57 @@ class RolloutKind:
         return jax.tree.map(jnp.asarray, state)
 
 
-KINDS: dict[str, LearnerKind] = {"replay": ReplayKind(), "rollout": RolloutKind()}
-"""The trainer's object for each ``Learner.kind``."""
+class FusedKind:
+    """Replay learners on the fused path: the rounds of a window compiled into one program
+    (:mod:`otshare.train.fused`); its checkpoint holds the stacked learners as the host path's
+    does, so a task's learner is read the same way."""
+
+    learner_state = ReplayKind.learner_state
+
+    def start(self, config) -> RunStart:
+        from otshare.train.fused.choice import fused_reason
+
+        reason = fused_reason(config)
+        if reason is not None:  # asked for by --engine fused
+            raise UserError(f"--engine fused cannot train this run: {reason}; use --engine "
+                            "auto (the host path where a part has no JAX form)")
+        hp = learner_of(config).hyper(config)
+        check_fits(len(config.tasks), hp.buffer_size, (VIEW, VIEW, 3), np.uint8)
+        return RunStart(None, [s.label for s in config.task_specs], None)
+
+    def reopen(self, config, paths: RunPaths, allow_pickle: bool) -> RunStart:
+        from otshare.train.fused.run import fused_settings, load_fused
+
+        if not paths.checkpoint.exists():
+            for p in (paths.metrics, paths.sharing):
+                p.unlink(missing_ok=True)
+            return self.start(config)
+        state = load_fused(paths, config, fused_settings(config))
+        run_dir.write_rows(paths.metrics, state.rows, "w")
+        run_dir.write_rows(paths.sharing, state.share_rows, "w")
+        return RunStart(state, [s.label for s in config.task_specs], None)
+
+    def run(self, config, paths: RunPaths, start: RunStart, progress: bool,
+            on_eval: Callback | None) -> list[dict]:
+        from otshare.train.fused.run import run_fused
+
+        state = start.state
+        if state is not None and state.agent_step >= config.agent_steps:
+            return state.rows
+        return run_fused([config], [paths], [state], progress, on_eval)[0].rows
+
+
+KINDS: dict[str, LearnerKind] = {"replay": ReplayKind(), "rollout": RolloutKind(),
+                                 "fused": FusedKind()}
+"""The trainer's object for each ``Learner.kind``, and for replay runs on the fused path."""
 
 
 def kind_of(config) -> LearnerKind:
-    """The kind of ``config``'s learner."""
-    return KINDS[learner_of(config).kind]
+    """The kind of ``config``'s learner; a replay learner's run on the fused path where it
+    takes it (:func:`otshare.train.fused.run.uses_fused`)."""
+    from otshare.train.fused.choice import uses_fused
+
+    kind = learner_of(config).kind
+    if kind == "replay" and uses_fused(config):
+        return KINDS["fused"]
+    return KINDS[kind]

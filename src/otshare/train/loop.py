@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import jax
+import numpy as np
 
 from otshare.config import TrainConfig, save_config
 from otshare.errors import UserError
@@ -33,7 +34,7 @@ from otshare.train.platform import check_platform
 from otshare.train.run_dir import RunPaths, read_run_config
 from otshare.train.writers import Callback, tensorboard_class
 
-__all__ = ["finish", "resume", "train"]
+__all__ = ["finish", "resume", "train", "train_seeds"]
 
 
 
@@ -129,3 +130,50 @@ def resume(run_dir_: Path, progress: bool = True, on_eval: Callback | None = Non
     rows = kind.run(config, paths, start, progress, on_eval)
     finish(paths, rows, start.labels, progress, time.perf_counter() - started)
     return paths.root
+
+
+def train_seeds(configs: list[TrainConfig], outs: list[Path], progress: bool = True) -> list[Path]:
+    """Train runs that differ only in their seed as one program (the fused path,
+    :func:`otshare.train.fused.run.run_fused`), each into its own folder of ``outs``, as
+    :func:`train` would one by one; folders that hold a started run are continued from their
+    checkpoints, which must all be at the same step (else train them one by one)."""
+    from otshare.agents.registry import learner_of
+    from otshare.envs.jax_rooms import VIEW
+    from otshare.train.buffer import check_fits
+    from otshare.train.fused.choice import uses_fused
+    from otshare.train.fused.run import fused_settings, load_fused, run_fused
+
+    started = time.perf_counter()
+    check_platform()
+    if not all(uses_fused(c) for c in configs):
+        raise UserError("train_seeds trains runs on the fused path only; train these one by one")
+    all_paths = [RunPaths(Path(o)) for o in outs]
+    fresh = [not p.checkpoint.exists() for p in all_paths]  # killed before a checkpoint: anew
+    settings = fused_settings(configs[0])
+    states = [None if new else load_fused(p, c, settings)
+              for c, p, new in zip(configs, all_paths, fresh)]
+    steps = {0 if s is None else s.agent_step for s in states}
+    if len(steps) > 1:
+        raise UserError(f"the runs {', '.join(map(str, outs))} stopped at different steps "
+                        f"({sorted(steps)}); continue them one by one (otshare train --resume)")
+    hp = learner_of(configs[0]).hyper(configs[0])
+    check_fits(len(configs[0].tasks), hp.buffer_size, (VIEW, VIEW, 3), np.uint8,
+               copies=len(configs))
+    for config, paths, new, state in zip(configs, all_paths, fresh, states):
+        kind_of(config).start(config)  # checked before anything is written
+        if new:
+            paths.root.mkdir(parents=True, exist_ok=True)
+            save_config(config, paths.config)
+            paths.manifest.write_text(json.dumps(_manifest(config), indent=2) + "\n")
+        else:
+            run_dir.write_rows(paths.metrics, state.rows, "w")
+            run_dir.write_rows(paths.sharing, state.share_rows, "w")
+    if any(s is None for s in states):  # one program: every seed from the same step
+        states = [None] * len(states)
+    if states[0] is None or states[0].agent_step < configs[0].agent_steps:
+        states = run_fused(configs, all_paths, states, progress)
+    wall = (time.perf_counter() - started) / len(configs)
+    labels = [s.label for s in configs[0].task_specs]
+    for paths, state in zip(all_paths, states):
+        finish(paths, state.rows, labels, progress, wall)
+    return [p.root for p in all_paths]

@@ -52,6 +52,14 @@ def _evaluation(state: RunState, config: TrainConfig, labels: list[str],
     return rows, share_rows
 
 
+def _path_line(config: TrainConfig) -> str:
+    """What the opening line adds on the host path: why the fused one is not taken."""
+    from otshare.train.fused.choice import fused_reason
+
+    why = "--engine python" if config.engine == "python" else fused_reason(config)
+    return f"python path ({why})"
+
+
 def run_replay(config: TrainConfig, paths: RunPaths, state: RunState, labels: list[str],
                progress: bool, on_eval: Callback | None, relabel: Relabel | None) -> RunState:
     """Rounds until every agent has ``config.agent_steps`` steps: evaluation, checkpoint and
@@ -68,7 +76,8 @@ def run_replay(config: TrainConfig, paths: RunPaths, state: RunState, labels: li
             threadpool_limits(limits=1, user_api="blas"):
         writers = make_writers(config, paths, bar, on_eval)
         try:
-            bar.print(describe(config, paths.root, state.agent_step or None))
+            bar.print(describe(config, paths.root, state.agent_step or None)
+                      + f"; {_path_line(config)}")
             while state.agent_step < total:
                 t0 = time.perf_counter()
                 play_round(state, ctx)

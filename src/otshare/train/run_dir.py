@@ -170,7 +170,8 @@ def write_rows(path: Path, rows: list[dict], mode: str) -> None:
 
 
 def read_run_config(paths: RunPaths):
-    """The config of a run folder; ``ValueError`` / ``FileNotFoundError`` naming the file."""
+    """The config of a run folder; ``ValueError`` / ``FileNotFoundError`` naming the file. A
+    config without ``engine`` (written before the fused path) ran on the host: ``python``."""
     from otshare.config import config_from_dict
 
     if not paths.config.is_file():
@@ -182,6 +183,8 @@ def read_run_config(paths: RunPaths):
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise UserError(f"{paths.config} is damaged ({err}); it is the run's saved config, "
                          "so the run cannot be continued: train again into another --out") from None
+    if isinstance(data, dict):  # a run saved before the fused path existed ran on the host
+        data.setdefault("engine", "python")
     return config_from_dict(data, str(paths.config))
 
 
