@@ -10,6 +10,11 @@ and started again:
   *continued* with :func:`otshare.train.resume`;
 * anything else is trained from the start.
 
+Runs on the fused path (:mod:`otshare.train.fused`) that differ only in their seed are one
+*job*: their seeds train as one program in one process (:func:`run_group`,
+:func:`otshare.train.loop.train_seeds`), each into its own folder; every other run is a job of
+its own (:func:`run_one`).
+
 A run that raises is reported as *failed* with its log (each run's stdout and stderr go to
 ``RUN_DIR/log.txt``) and the other runs go on.
 
@@ -49,7 +54,9 @@ __all__ = [
     "SINGLE_THREAD_ENV",
     "SINGLE_THREAD_XLA",
     "is_finished",
+    "jobs_of",
     "run_all",
+    "run_group",
     "run_one",
 ]
 
@@ -158,6 +165,30 @@ def _call(target: str, run_dir: Path) -> None:
     getattr(importlib.import_module(module), func)(run_dir)
 
 
+def _logged_failure(err: BaseException, log: Path) -> str:
+    """The traceback of a run's failure appended to its ``log``; the error's first line.
+    Ctrl-C is raised again (the sweep stops)."""
+    if isinstance(err, KeyboardInterrupt):
+        raise err
+    try:
+        with log.open("a") as fh:
+            fh.write(traceback.format_exc())
+    except OSError:
+        pass
+    return f"{type(err).__name__}: {err}".splitlines()[0]
+
+
+def check_folder(root: Path, config) -> None:
+    """``UserError`` if the started run in ``root`` has another config than ``config`` (the
+    saved config read as this version reads it: a field added since, with its default, is no
+    difference)."""
+    from otshare.config import config_json
+
+    if config_json(read_run_config(RunPaths(root))) != config_json(config):
+        raise UserError(f"{root} holds a run with a different config; remove it or choose "
+                        "another output directory")
+
+
 def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
             env: dict[str, str] | None = None) -> dict:
     """Execute one run in this process; never raises (a failure is returned as such).
@@ -179,21 +210,14 @@ def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
         with _redirect_output(log):
             print(f"=== {name}: started {time.strftime('%Y-%m-%d %H:%M:%S')} pid {os.getpid()}",
                   flush=True)
-            from otshare.config import config_from_dict, config_json
+            from otshare.config import config_from_dict
             from otshare.train.loop import resume, train
             from otshare.train.run_dir import mark_finished
 
             cfg = config_from_dict(config)
             paths = RunPaths(root)
             if paths.started():
-                # the saved config read as this version reads it: a field added since (with
-                # its default) is no difference
-                saved = config_json(read_run_config(paths))
-                if saved != config_json(cfg):
-                    raise UserError(
-                        f"{root} holds a run with a different config; remove it or choose "
-                        "another output directory"
-                    )
+                check_folder(root, cfg)
                 resumed = True
                 print("continuing from the last checkpoint", flush=True)
                 resume(root, progress=True)
@@ -208,17 +232,96 @@ def run_one(name: str, config: dict, run_dir: str, post: Sequence[str] = (),
         return {"name": name, "run_dir": run_dir, "status": "done", "wall_time_s": wall,
                 "log": str(log), "resumed": resumed}
     except BaseException as err:  # noqa: BLE001 - a run's failure must not stop the sweep
-        if isinstance(err, KeyboardInterrupt):
-            raise
-        try:
-            with log.open("a") as fh:
-                fh.write(traceback.format_exc())
-        except OSError:
-            pass
-        last = f"{type(err).__name__}: {err}".splitlines()[0]
         return {"name": name, "run_dir": run_dir, "status": "failed",
-                "wall_time_s": time.perf_counter() - t0, "log": str(log), "error": last,
-                "resumed": resumed}
+                "wall_time_s": time.perf_counter() - t0, "log": str(log),
+                "error": _logged_failure(err, log), "resumed": resumed}
+
+
+def run_group(payloads: Sequence[tuple], env: dict[str, str] | None = None) -> list[dict]:
+    """Execute one job: a run alone (:func:`run_one`), or runs that differ only in their seed
+    as one program (:func:`otshare.train.loop.train_seeds`; its log is the first run's, the
+    others' logs point there). Never raises; one outcome per run, in order."""
+    for k, v in (env or {}).items():
+        os.environ[k] = v
+    if len(payloads) == 1 or not _together(payloads):
+        return [run_one(*p, env) for p in payloads]
+    roots = [Path(p[2]) for p in payloads]
+    log = roots[0] / LOG_FILE
+    names = [p[0] for p in payloads]
+    t0 = time.perf_counter()
+    try:
+        with _redirect_output(log):
+            print(f"=== {', '.join(names)}: started {time.strftime('%Y-%m-%d %H:%M:%S')} pid "
+                  f"{os.getpid()}, as one program", flush=True)
+            from otshare.config import config_from_dict
+            from otshare.train.loop import train_seeds
+            from otshare.train.run_dir import mark_finished
+
+            configs = [config_from_dict(p[1]) for p in payloads]
+            for root in roots[1:]:
+                root.mkdir(parents=True, exist_ok=True)
+                with (root / LOG_FILE).open("a") as fh:
+                    fh.write(f"trained in one program with {', '.join(names)}; log: {log}\n")
+            resumed = [RunPaths(r).started() for r in roots]
+            train_seeds(configs, roots, progress=True)
+            wall = (time.perf_counter() - t0) / len(payloads)
+            for p, root, again in zip(payloads, roots, resumed):
+                for target in p[3]:
+                    _call(target, root)
+                mark_finished(RunPaths(root), name=p[0], wall_time_s=wall, resumed=again,
+                              post=list(p[3]), together=names)
+            print(f"=== {', '.join(names)}: done in {wall * len(payloads):.1f} s", flush=True)
+        return [{"name": p[0], "run_dir": p[2], "status": "done", "wall_time_s": wall,
+                 "log": str(log), "resumed": again} for p, again in zip(payloads, resumed)]
+    except BaseException as err:  # noqa: BLE001 - a job's failure must not stop the sweep
+        last = _logged_failure(err, log)
+        return [{"name": p[0], "run_dir": p[2], "status": "failed",
+                 "wall_time_s": time.perf_counter() - t0, "log": str(log), "error": last}
+                for p in payloads]
+
+
+def _together(payloads: Sequence[tuple]) -> bool:
+    """Whether a job's runs can train as one program: none finished, every started one with
+    its own config and all at the same step (else each runs alone, :func:`run_one`, which
+    skips, refuses or continues it as it would any run)."""
+    from otshare.config import config_from_dict
+    from otshare.train.run_dir import run_status
+
+    steps = set()
+    for _, config, run_dir, _ in payloads:
+        root = Path(run_dir)
+        if is_finished(root):
+            return False
+        if RunPaths(root).started():
+            try:
+                check_folder(root, config_from_dict(config))
+                steps.add(run_status(root).agent_step)
+            except (UserError, OSError, ValueError):
+                return False
+        else:
+            steps.add(0)
+    return len(steps) == 1
+
+
+def jobs_of(specs: Sequence[RunSpec], workers: int = 1) -> list[list[int]]:
+    """The sweep's jobs, as indices into ``specs``: the runs on the fused path that differ only
+    in their seed (and have the same post steps) together, in the order of their first run;
+    every other run alone. While there are fewer jobs than ``workers``, the largest job is
+    split in two, so that every worker has one."""
+    from otshare.train.fused.choice import uses_fused
+
+    groups: dict[Any, list[int]] = {}
+    for i, spec in enumerate(specs):
+        key: Any = i
+        if uses_fused(spec.config):
+            key = (repr(dataclasses.replace(spec.config, seed=0)), spec.post)
+        groups.setdefault(key, []).append(i)
+    jobs = list(groups.values())
+    while len(jobs) < workers and max(len(j) for j in jobs) > 1:
+        largest = max(jobs, key=len)
+        half = len(largest) // 2
+        jobs[jobs.index(largest):jobs.index(largest) + 1] = [largest[:half], largest[half:]]
+    return jobs
 
 
 def _init_worker(env: dict[str, str], cpus=None) -> None:
@@ -382,7 +485,8 @@ def _run_local(specs: list[RunSpec], index: list[int], workers: int | None, addr
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    n = min(workers or os.cpu_count() or 1, len(specs))
+    jobs = jobs_of(specs, workers or os.cpu_count() or 1)
+    n = min(workers or os.cpu_count() or 1, len(jobs))
     env = SINGLE_THREAD_ENV if n > 1 else {}
     payloads = [_payload(s) for s in specs]
     ctx = multiprocessing.get_context("spawn")
@@ -398,7 +502,8 @@ def _run_local(specs: list[RunSpec], index: list[int], workers: int | None, addr
         with environment(env):
             pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_worker,
                                        initargs=(env, queue))
-            futures = {pool.submit(run_one, *p, env): k for k, p in enumerate(payloads)}
+            futures = {pool.submit(run_group, [payloads[k] for k in job], env): job
+                       for job in jobs}
         yield from _collect(pool, futures, specs, payloads, index)
 
 
@@ -410,14 +515,16 @@ def _collect(pool, futures, specs, payloads, index):
 
     try:
         for fut in as_completed(futures):
-            k = futures[fut]
+            job = futures[fut]
             try:
-                d = fut.result()
+                outcomes = fut.result()
             except BrokenProcessPool as err:  # a worker died (e.g. killed, out of memory)
-                d = {"name": specs[k].name, "run_dir": payloads[k][2], "status": "failed",
-                     "wall_time_s": 0.0, "log": str(Path(payloads[k][2]) / LOG_FILE),
-                     "error": f"worker process died: {err}"}
-            yield index[k], _outcome(d)
+                outcomes = [{"name": specs[k].name, "run_dir": payloads[k][2],
+                             "status": "failed", "wall_time_s": 0.0,
+                             "log": str(Path(payloads[k][2]) / LOG_FILE),
+                             "error": f"worker process died: {err}"} for k in job]
+            for k, d in zip(job, outcomes):
+                yield index[k], _outcome(d)
     except BaseException:  # Ctrl-C (or an error here): stop the workers now, not after their runs
         _stop_workers(pool)
         raise
