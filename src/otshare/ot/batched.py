@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["batch_exact", "batch_max_sliced", "batch_sinkhorn", "batch_sliced", "batch_sliced_jax",
-           "per_pair"]
+           "per_pair", "sort_last"]
 
 
 def batch_sliced(own: np.ndarray, own_second: np.ndarray, shared: np.ndarray,
@@ -73,10 +73,24 @@ def batch_sliced_jax(own, own_second, shared, directions, norms):
 
     batches = jnp.stack([own, own_second, shared])  # (3, P, B, F)
     proj = jnp.matmul(batches, directions, precision=jax.lax.Precision.HIGHEST)  # (3, P, B, L)
-    s = jnp.sort(proj, axis=2)
-    per_direction = jnp.abs(s[1:] - s[:1]).mean(axis=2)  # (2, P, L)
+    s = sort_last(jnp.swapaxes(proj, 2, 3))  # (3, P, L, B)
+    per_direction = jnp.abs(s[1:] - s[:1]).mean(axis=-1)  # (2, P, L)
     d = (per_direction / norms).mean(axis=-1)  # (2, P)
     return d[0], d[1]
+
+
+def sort_last(x):
+    """``jnp.sort(x, axis=-1)``, inside a compiled program; on a CPU, NumPy's sort through a
+    host callback: XLA's CPU sort took 14.6 ms for (50, 12, 256) float32 where NumPy's took
+    0.10 ms and the callback inside a ``lax.scan`` 0.23 ms (benchmarks/NOTES.md). Sorting is
+    exact, so both give the same values."""
+    import jax
+    import jax.numpy as jnp
+
+    if jax.default_backend() != "cpu":
+        return jnp.sort(x, axis=-1)
+    return jax.pure_callback(lambda a: np.sort(a, axis=-1), jax.ShapeDtypeStruct(x.shape, x.dtype),
+                             x, vmap_method="expand_dims")
 
 
 def per_pair(pair_distance, own: np.ndarray, own_second: np.ndarray,

@@ -42,7 +42,8 @@ from otshare.train.fused.buffer import (
 )
 from otshare.train.steps import q_values_step, stack
 
-__all__ = ["Carry", "Program", "RoundLog", "Settings", "build_program", "init_carry"]
+__all__ = ["Carry", "Program", "RoundLog", "Settings", "build_program", "init_carries",
+           "init_carry", "seed_slice", "stack_seeds"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -130,6 +131,11 @@ def init_carry(settings: Settings, seed: int) -> Carry:
     return Carry(learners, buffers, tuple(states), jnp.stack(views),
                  jnp.stack([s.pos for s in states]).astype(jnp.float32),
                  jnp.zeros(n, jnp.float32), key)
+
+
+def init_carries(settings: Settings, seeds: list[int]) -> Carry:
+    """The carries of ``seeds`` at step 0 (:func:`init_carry`), stacked on the seed axis."""
+    return stack_seeds([init_carry(settings, s) for s in seeds])
 
 
 # --------------------------------------------------------------------------- one round

@@ -31,6 +31,7 @@ from otshare.train.fused.program import (
     Carry,
     Settings,
     build_program,
+    init_carries,
     init_carry,
     seed_slice,
     stack_seeds,
@@ -139,8 +140,10 @@ def run_fused(configs: list, paths: list[RunPaths], states: list[FusedState | No
     program = build_program(settings)
     labels = [s.label for s in config.task_specs]
     if any(s is None for s in states):
-        states = [_state(init_carry(settings, c.seed), 0, [], [], 0.0) for c in configs]
-    carry = stack_seeds([s.carry._replace(learners=s.learners) for s in states])
+        carry = init_carries(settings, [c.seed for c in configs])
+        states = [_state(seed_slice(carry, s), 0, [], [], 0.0) for s in range(len(configs))]
+    else:
+        carry = stack_seeds([s.carry._replace(learners=s.learners) for s in states])
     step, total, every = states[0].agent_step, config.agent_steps, config.eval_every
     eval_keys = jnp.stack([jax.random.PRNGKey(eval_key_seed(c.seed)) for c in configs])
     names = settings.learner.METRIC_NAMES
