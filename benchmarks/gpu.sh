@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Every benchmark of issues 2 and 5 on a GPU machine, in one go, with the card recorded.
+# The GPU figures of the benchmarks on a GPU machine, in one go, with the card recorded.
 #
 #   bash benchmarks/gpu.sh [OUT_DIR]        # default: benchmarks/results/gpu
 #
@@ -16,6 +16,10 @@ out="${1:-benchmarks/results/gpu}"
 quick="${QUICK---quick}"
 py=.venv/bin/python
 mkdir -p "$out"
+if ! command -v nvidia-smi >/dev/null; then
+  echo "no GPU here (no nvidia-smi): these figures need a machine with a GPU; nothing was run" >&2
+  exit 1
+fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/card.csv"
 "$py" - <<'EOF' | tee "$out/devices.txt"
 import jax
@@ -31,4 +35,6 @@ run benchmarks/ot_kernels.py $quick --out "$out/ot_kernels.json"
 run benchmarks/sac_update.py $quick --out "$out/sac_update.json"
 run benchmarks/sharing_overhead.py $quick --out "$out/sharing_overhead.json"
 run benchmarks/train_throughput.py $quick --out "$out/train_throughput.json"
+# the same traps comparison on the host path and fused (one compiled program per rule's seeds)
+run benchmarks/fused_compare.py speed $quick --out runs/bench-fused-gpu --json "$out/fused_speed.json"
 echo "figures in $out; record the card and the tables in benchmarks/NOTES.md"

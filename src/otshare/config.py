@@ -371,6 +371,14 @@ def _build(cls, data: Any, where: str = "config"):
         raise UserError(f"{where}: {err}") from None
 
 
+def saved_before_engine(data: dict) -> dict:
+    """A stored config dict as this version reads it: one without ``engine`` was written
+    before the fused path existed, so its runs ran on the host (``engine="python"``)."""
+    if isinstance(data, dict) and "tasks" in data and "engine" not in data:
+        return {**data, "engine": "python"}
+    return data
+
+
 def config_from_dict(data: dict, where: str = "config") -> TrainConfig:
     """A :class:`TrainConfig` from its dict (``config_to_dict`` / ``config.json``); ``ValueError``
     naming ``where`` and the key for anything that is not one."""

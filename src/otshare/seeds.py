@@ -19,6 +19,12 @@ a restarted env        ``1000 * seed + i + 7 * agent_step`` (resume of a run who
 =====================  ==========================================================================
 
 Task indices stay below 1000 and evaluation episodes below 1000, so the streams do not overlap.
+
+On the fused path (:mod:`otshare.train.fused`) the parameters come from ``PRNGKey(seed)`` split
+as above, and everything else from the run key that split leaves: the rooms' resets, the
+warm-up and policy actions, the partners, the batches' rows and the rule's draws, one split per
+round; evaluation episode ``e`` of task ``i`` from ``fold_in(fold_in(PRNGKey(seed + 7919), i),
+e)``, every time.
 """
 
 from __future__ import annotations

@@ -84,6 +84,17 @@ def test_the_first_line_says_which_path(tmp_path, capsys):
     assert "; python path (--engine python)" in out
 
 
+def test_a_comparison_folder_from_before_the_engine_field_is_continued_with_engine_python():
+    from otshare.config import config_json
+    from otshare.experiments.comparison import flag_for, setting_differences, shared_settings
+
+    base = config_json(_config())
+    old = {k: v for k, v in base.items() if k != "engine"}
+    stored = shared_settings(old)
+    assert setting_differences(stored, shared_settings(base)) == ["engine"]
+    assert flag_for(stored, "engine") == "--engine python"
+
+
 def test_a_run_folder_from_before_the_engine_field_resumes_on_the_host(tmp_path):
     config = _config(total_steps=2 * 80, engine="python")
     run = train(config, tmp_path / "run", progress=False)
@@ -288,3 +299,58 @@ def test_seeds_in_one_program_give_each_seed_s_own_run(tmp_path):
     other = read_rows(tmp_path / "s0" / "metrics.csv")
     assert [r["qf_loss"] for r in other] != [r["qf_loss"] for r in together]
     json.loads((tmp_path / "s1" / "done.json").read_text())
+
+
+def _window(settings, rounds: int, seeds=(0,)):
+    prog = program.build_program(settings)
+    carry = program.init_carries(settings, list(seeds))
+    return prog.window(carry, jnp.arange(rounds, dtype=jnp.int32))
+
+
+def test_the_warm_up_acts_uniformly_and_then_the_policy_acts():
+    """Learners whose policy always turns right (action 1): before ``learning_starts`` the
+    stored actions are uniform, from it on they are the policy's."""
+    tiny = "OTShare/MultiColorRoom-v0:n_goals=2,size=5,max_steps=12,target_color="
+    settings = fused_settings(_config(tasks=(tiny + "red", tiny + "green"), sharing="none"))
+    settings = dataclasses.replace(settings, hp=dataclasses.replace(
+        settings.hp, learning_starts=60, update_frequency=10**6))
+    carry = program.init_carries(settings, [0])
+    from flax.traverse_util import flatten_dict, unflatten_dict
+
+    flat = flatten_dict(carry.learners.actor_params)
+    out = sorted(k for k in flat if k[-1] == "bias")[-1][:-1]  # the output layer's Dense
+    flat[out + ("kernel",)] = jnp.zeros_like(flat[out + ("kernel",)])
+    flat[out + ("bias",)] = jnp.zeros_like(flat[out + ("bias",)]).at[..., 1].set(50.0)
+    carry = carry._replace(learners=carry.learners.replace(actor_params=unflatten_dict(flat)))
+    carry, _ = program.build_program(settings).window(carry, jnp.arange(100, dtype=jnp.int32))
+    actions = np.asarray(carry.buffers.data.action[0])  # seed 0, (tasks, capacity)
+    assert set(np.unique(actions[:, :60])) == {0, 1, 2}
+    assert (actions[:, 60:100] == 1).all()
+
+
+def test_every_logged_episode_return_is_that_episode_s_alone():
+    """A room's return is at most 1: returns carried over from earlier episodes exceed it."""
+    tiny = "OTShare/MultiColorRoom-v0:n_goals=2,size=5,max_steps=12,target_color="
+    settings = fused_settings(_config(tasks=(tiny + "red", tiny + "green"), sharing="none"))
+    settings = dataclasses.replace(settings, hp=dataclasses.replace(settings.hp,
+                                                                    learning_starts=10**6))
+    _, logs = _window(settings, 400)
+    ended = np.asarray(logs.ended)
+    returns = np.asarray(logs.episode_return)[ended]
+    assert ended.sum() > 30 and (returns > 0).sum() > 5  # episodes end, some reach the goal
+    assert returns.max() <= 1.0
+
+
+def test_a_fused_run_s_agents_are_read_back_as_the_host_path_s(tmp_path):
+    """``otshare evaluate`` and ``load_policy`` read a fused run's learners from its checkpoint:
+    task 1's state is the carry's slice of the last window, and its policy acts."""
+    from otshare.train import checkpoint
+    from otshare.train.policy import load_learner_state, load_policy
+
+    run = train(_config(total_steps=2 * 80), tmp_path / "run", progress=False)
+    _, state = load_learner_state(run, 1)
+    saved = checkpoint.read_state(run / "checkpoint.msgpack", "")
+    np.testing.assert_array_equal(np.asarray(state.log_alpha), saved["learners"]["log_alpha"][1])
+    policy = load_policy(run, 1)
+    action = policy(np.zeros((7, 7, 3), np.uint8))
+    assert int(action) in (0, 1, 2)

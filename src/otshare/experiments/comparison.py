@@ -262,10 +262,10 @@ OUTPUT_ONLY = ("tensorboard",)
 def shared_settings(base: dict) -> dict:
     """The settings of a stored base config that every run of the comparison shares, read as
     this version reads a config (a field added since, with its default, is no difference)."""
-    from otshare.config import config_from_dict
+    from otshare.config import config_from_dict, saved_before_engine
 
     try:
-        base = config_json(config_from_dict(base))
+        base = config_json(config_from_dict(saved_before_engine(base)))
     except ValueError:  # not a config this version reads: compared as stored
         pass
     return {k: v for k, v in base.items() if k not in PER_RUN}

@@ -82,7 +82,7 @@ def batch_sliced_jax(own, own_second, shared, directions, norms):
 def sort_last(x):
     """``jnp.sort(x, axis=-1)``, inside a compiled program; on a CPU, NumPy's sort through a
     host callback: XLA's CPU sort took 14.6 ms for (50, 12, 256) float32 where NumPy's took
-    0.10 ms and the callback inside a ``lax.scan`` 0.23 ms (benchmarks/NOTES.md). Sorting is
+    0.10 ms and the callback inside a ``lax.scan`` 0.23 ms (docs/performance.md). Sorting is
     exact, so both give the same values."""
     import jax
     import jax.numpy as jnp

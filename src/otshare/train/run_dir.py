@@ -172,7 +172,7 @@ def write_rows(path: Path, rows: list[dict], mode: str) -> None:
 def read_run_config(paths: RunPaths):
     """The config of a run folder; ``ValueError`` / ``FileNotFoundError`` naming the file. A
     config without ``engine`` (written before the fused path) ran on the host: ``python``."""
-    from otshare.config import config_from_dict
+    from otshare.config import config_from_dict, saved_before_engine
 
     if not paths.config.is_file():
         raise FileNotFoundError(
@@ -183,9 +183,7 @@ def read_run_config(paths: RunPaths):
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise UserError(f"{paths.config} is damaged ({err}); it is the run's saved config, "
                          "so the run cannot be continued: train again into another --out") from None
-    if isinstance(data, dict):  # a run saved before the fused path existed ran on the host
-        data.setdefault("engine", "python")
-    return config_from_dict(data, str(paths.config))
+    return config_from_dict(saved_before_engine(data), str(paths.config))
 
 
 # --------------------------------------------------------------------------- finished
