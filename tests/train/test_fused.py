@@ -354,3 +354,28 @@ def test_a_fused_run_s_agents_are_read_back_as_the_host_path_s(tmp_path):
     policy = load_policy(run, 1)
     action = policy(np.zeros((7, 7, 3), np.uint8))
     assert int(action) in (0, 1, 2)
+
+
+def _tag_check(inputs, key):
+    """Weight 1 for a pair whose batches carry the right tasks' tags (_tagged_buffers): own and
+    second own from the receiver's buffer, shared from the other task's; else 0."""
+    own = jnp.all(inputs.own[:, :, 0] == (inputs.receiver + 1)[:, None], axis=1)
+    second = jnp.all(inputs.own_second[:, :, 0] == (inputs.receiver + 1)[:, None], axis=1)
+    shared = jnp.all(inputs.shared[:, :, 0] == (inputs.other + 1)[:, None], axis=1)
+    w = (own & second & shared).astype(jnp.float32)
+    nan = jnp.full(w.shape, jnp.nan, jnp.float32)
+    return ShareDecision(w, nan, nan)
+
+
+@pytest.mark.parametrize("share_with", ["random", "all"])
+def test_an_update_hands_the_rule_the_receiver_s_rows_and_the_partner_s(share_with):
+    three = "OTShare/MultiColorRoom-v0:n_goals=3,size=6,target_color="
+    settings = fused_settings(_config(tasks=(three + "red", three + "green", three + "blue"),
+                                      share_with=share_with, groups=()))
+    settings = dataclasses.replace(settings, rule=FusedRule(_tag_check, frozenset({"features"})))
+    carry = program.init_carry(settings, 0)
+    _, _, log = program._update(settings, carry.learners, _tagged_buffers(3),
+                                jax.random.PRNGKey(2))
+    receivers, others, weight = (np.asarray(x) for x in log[:3])
+    assert (receivers != others).all()
+    np.testing.assert_array_equal(weight, np.ones_like(weight))
