@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from otshare.errors import UserError
-from otshare.train.buffer import ReplayBuffers, Transitions
+from otshare.train.buffer import ReplayBuffers, Transitions, init_buffers
 
 __all__ = [
     "DeviceBuffers", "add_device", "from_host", "gather_rows", "init_device_buffers",
@@ -47,23 +47,9 @@ class DeviceBuffers(NamedTuple):
 def init_device_buffers(
     n_tasks: int, capacity: int, obs_shape: tuple[int, ...], obs_dtype=jnp.uint8,
 ) -> DeviceBuffers:
-    """Empty buffers with the dtypes of :func:`otshare.train.buffer.init_buffers` (no relabel
-    info: ``info`` has width 0)."""
-    if capacity < 1:
-        raise UserError(f"buffer capacity must be >= 1, got {capacity}")
-    shape = (n_tasks, capacity)
-    data = Transitions(
-        obs=jnp.zeros(shape + tuple(obs_shape), obs_dtype),
-        action=jnp.zeros(shape, jnp.int32),
-        reward=jnp.zeros(shape, jnp.float32),
-        next_obs=jnp.zeros(shape + tuple(obs_shape), obs_dtype),
-        terminated=jnp.zeros(shape, jnp.float32),
-        position=jnp.zeros(shape + (2,), jnp.float32),
-        info=jnp.zeros(shape + (0,), jnp.float32),
-        steps=jnp.ones(shape, jnp.int32),
-    )
-    zero = jnp.zeros((), jnp.int32)
-    return DeviceBuffers(data, zero, zero, jnp.zeros(n_tasks, jnp.int32))
+    """:func:`otshare.train.buffer.init_buffers` (its dtypes, its checks) on the device, with no
+    relabel info (``info`` has width 0)."""
+    return from_host(init_buffers(n_tasks, capacity, tuple(obs_shape), np.dtype(obs_dtype)))
 
 
 def _set_column(field: jax.Array, row: jax.Array, value: jax.Array) -> jax.Array:
