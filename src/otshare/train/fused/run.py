@@ -123,11 +123,6 @@ def _fold(window: Window, logs, s: int) -> None:
     window.steps += len(updates)
 
 
-def _log_shares(settings: Settings) -> bool:
-    """Whether the rule's decisions are logged (host path: not for a run of one task)."""
-    return settings.partners > 0
-
-
 def run_fused(configs: list, paths: list[RunPaths], states: list[FusedState | None],
               progress: bool, on_eval: Callback | None = None) -> list[FusedState]:
     """Train the seeds ``configs`` (one run's settings, one seed each) as one program, from
@@ -166,9 +161,7 @@ def run_fused(configs: list, paths: list[RunPaths], states: list[FusedState | No
                 step = end
                 host = jax.device_get(carry)
                 for s, (c, p) in enumerate(zip(configs, paths)):
-                    _fold(windows[s], logs, s)
-                    if not _log_shares(settings):
-                        windows[s].share.clear()
+                    _fold(windows[s], logs, s)  # a run of one task logs no pairs (P = 0)
                     st = states[s]
                     rows, share_rows = window_rows(windows[s], step, st.elapsed + spent, labels,
                                                    names, returns[s], successes[s])
