@@ -94,7 +94,8 @@ def equivalence(args) -> dict:
     seeds, steps = (3, 600) if args.quick else (args.seeds or 10, args.steps)
     out = Path(args.out)
     suites = {}
-    for suite, rules in EQUIVALENCE_RULES.items():
+    for suite in args.suites.split(","):
+        rules = EQUIVALENCE_RULES[suite]
         aucs, walls = {}, {}
         for engine in ("python", "auto"):
             where = out / f"{suite}-{engine}"
@@ -108,7 +109,8 @@ def equivalence(args) -> dict:
             rows[rule] = {"fused": float(fused.mean()), "python": float(host.mean()),
                           "difference": ci.estimate, "low": ci.low, "high": ci.high,
                           "inside_margin": bool(-MARGIN <= ci.low and ci.high <= MARGIN)}
-        suites[suite] = {"rules": rows, "wall_s": walls}
+        suites[suite] = {"rules": rows, "wall_s": walls,
+                         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     return {"seeds": seeds, "steps_per_task": steps, "margin": MARGIN, "suites": suites}
 
 
@@ -184,6 +186,19 @@ def _table(what: str, result: dict) -> str:
     return "\n".join(lines)
 
 
+def _kept_suites(path: Path, result: dict) -> dict:
+    """The suites an earlier equivalence file holds at the same seeds and steps, kept beside
+    the ones just run (so a suite can be added without re-running the others)."""
+    if not path.exists():
+        return result
+    old = json.loads(path.read_text())
+    same = all(old.get(k) == result[k] for k in ("seeds", "steps_per_task", "margin"))
+    if not same:
+        return result
+    kept = {name: s for name, s in old["suites"].items() if name not in result["suites"]}
+    return {**result, "suites": {**kept, **result["suites"]}}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("what", choices=("speed", "update", "equivalence"))
@@ -191,6 +206,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000, help="steps per task")
     parser.add_argument("--out", default="runs/bench-fused", help="the comparisons' folder")
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--suites", default=",".join(EQUIVALENCE_RULES),
+                        help="equivalence: which suites (a result file already holding others "
+                             "at the same seeds and steps keeps them)")
     parser.add_argument("--json", default=None,
                         help="where the results go (default benchmarks/results/fused_<what>.json)")
     args = parser.parse_args()
@@ -202,6 +220,7 @@ def main() -> None:
                   command=" ".join(sys.argv))
     name = f"fused_{args.what}{'_quick' if args.quick else ''}.json"
     path = Path(args.json) if args.json else RESULTS / name
+    result = _kept_suites(path, result) if args.what == "equivalence" else result
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=2) + "\n")
     print(_table(args.what, result))
