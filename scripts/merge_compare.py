@@ -84,6 +84,8 @@ def merged_verdicts(aucs: dict[str, np.ndarray], tasks: list[str],
     if verdicts.baseline is not None:
         out["baseline"] = verdicts.baseline
     out["protection"] = {n: p.as_json() for n, p in verdicts.protection.items()}
+    out["best"] = verdicts.best
+    out["to_best"] = {n: gap.__dict__ for n, gap in verdicts.to_best.items()}
     return out
 
 
@@ -156,6 +158,10 @@ def main(argv: list[str] | None = None) -> None:
             gain = "-" if g is None else f"{_ci(g)}: {v['gain_verdict']}"
             print(f"| {name} | " + " | ".join(_ci(d) for d in v["per_task"])
                   + f" | {v['verdict']} | {v['tasks_shown_not_hurt']} of {len(tasks)} | {gain} |")
+    if res["best"] is not None:
+        print(f"\n| rule | AUC - {res['best']}'s (the best arm) [95% CI] |\n|---|---|")
+        for name, gap in res["to_best"].items():
+            print(f"| {name} | {_ci(gap)} |")
     if args.out:
         args.out.write_text(json.dumps({"plans": [str(f) for f in args.plans], "tasks":
                                         plans[0]["tasks"], "differences": sorted(allowed),

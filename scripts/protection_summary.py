@@ -12,6 +12,10 @@ if it does so on every suite given, misses it if it fails on any, and is open wh
 run on some suite but failed nowhere. The baselines hurt nothing by definition (their
 difference with themselves is 0).
 
+It also prints the verdict of a rule across suites: per suite, its mean AUC minus that of the
+suite's best arm (the highest mean AUC, the baselines included) with the 95% CI of that
+difference (the merged pairwise intervals), and the worst such gap over the suites it ran on.
+
     python scripts/protection_summary.py families=F/merged.json swap=S/merged.json --out s.json
 """
 
@@ -22,6 +26,8 @@ import json
 import sys
 from pathlib import Path
 
+from otshare.experiments import aggregate as agg
+from otshare.experiments.report.judge import gaps_to_best, worst_gap
 from otshare.experiments.report.verdicts import MARGIN, NOT_SHOWN_HURT
 
 
@@ -52,6 +58,44 @@ def suite_cells(merged: dict, margin: float = MARGIN) -> dict[str, dict]:
         out[name] = {"verdict": verdict, "protects": verdict.startswith("protects"),
                      "hurts_none": hurts_none, "shown": shown, "tasks": n_tasks, "auc": auc,
                      "gap": gap, "meets": hurts_none and gap >= -margin}
+    return out
+
+
+def suite_gaps(merged: dict) -> tuple[str, dict[str, agg.CI]]:
+    """One suite's best arm and every arm's mean AUC minus the best's with its CI, from the
+    merged pairwise differences (``"x - y"``; a merged file without pairs gives the point
+    estimates with NaN bounds)."""
+    means = {name: ci["estimate"] for name, ci in merged["arms"].items()}
+    pairs = merged.get("pairs", {})
+
+    def diff(a: str, b: str) -> agg.CI:
+        if f"{a} - {b}" in pairs:
+            return agg.CI(**pairs[f"{a} - {b}"]["ci"])
+        if f"{b} - {a}" in pairs:
+            d = agg.CI(**pairs[f"{b} - {a}"]["ci"])
+            return agg.CI(0.0 - d.estimate, 0.0 - d.high, 0.0 - d.low)  # no "-0.000"
+        return agg.CI(means[a] - means[b], float("nan"), float("nan"))
+
+    return gaps_to_best(means, diff)
+
+
+def worst_gaps(gaps: dict[str, dict[str, agg.CI]]) -> dict[str, dict]:
+    """Per rule over the suites (suite -> rule -> gap to the suite's best): the suite of its
+    worst gap and that gap, and the suites it was not run on.
+
+    >>> g = {"s": {"r": agg.CI(-0.02, -0.04, 0.0)}, "t": {"r": agg.CI(0.0, 0.0, 0.0),
+    ...                                                   "q": agg.CI(-0.1, -0.2, 0.0)}}
+    >>> w = worst_gaps(g)
+    >>> w["r"]["suite"], w["r"]["gap"]["estimate"], w["q"]["not_run"]
+    ('s', -0.02, ['s'])
+    """
+    rules = list(dict.fromkeys(r for suite in gaps.values() for r in suite))
+    out = {}
+    for rule in rules:
+        mine = {s: g[rule] for s, g in gaps.items() if rule in g}
+        suite, gap = worst_gap(mine)
+        out[rule] = {"suite": suite, "gap": gap.__dict__,
+                     "not_run": [s for s in gaps if s not in mine]}
     return out
 
 
@@ -88,17 +132,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="write the cells and verdicts here (JSON)")
     args = p.parse_args(argv)
     cells: dict[str, dict[str, dict]] = {}
+    loaded: dict[str, dict] = {}
+    bests: dict[str, str] = {}
+    gaps: dict[str, dict[str, agg.CI]] = {}
     for item in args.suites:
         name, sep, path = item.partition("=")
         if not sep or not name or not path:
             sys.exit(f"error: {item!r} is not NAME=merged.json; e.g. swap=docs/.../merged.json")
         try:
-            cells[name] = suite_cells(json.loads(Path(path).read_text()))
-        except (OSError, json.JSONDecodeError, KeyError, ValueError) as err:
+            loaded[name] = json.loads(Path(path).read_text())
+            cells[name] = suite_cells(loaded[name])
+            bests[name], gaps[name] = suite_gaps(loaded[name])
+        except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
             sys.exit(f"error: {path} is not the merged.json of merge_compare.py ({err}); "
                      "make it with `python scripts/merge_compare.py A/compare.json --out ...`")
     verdicts = moonshot(cells)
     suites = list(cells)
+    worst = worst_gaps(gaps)
     print("Each cell: the protection verdict (tasks shown not hurt of all), mean AUC minus the "
           "best of none, the matched none-Mx and full, and whether the rule meets the moonshot "
           f"there (hurts no task, gap >= -{MARGIN}).\n")
@@ -106,8 +156,23 @@ def main(argv: list[str] | None = None) -> int:
     for rule, verdict in verdicts.items():
         print(f"| {rule} | " + " | ".join(_cell(cells[s].get(rule)) for s in suites)
               + f" | {verdict} |")
+    print("\nThe verdict across suites: per suite the rule's mean AUC minus the best arm's "
+          "(in brackets after the suite's name; baselines included) [95% CI], and the worst "
+          "such gap over the suites the rule ran on.\n")
+    print("| rule | " + " | ".join(f"{s} ({bests[s]})" for s in suites)
+          + " | worst gap |\n|" + "---|" * (len(suites) + 2))
+    for rule, w in worst.items():
+        row = [gaps[s][rule].format() if rule in gaps[s] else "not run" for s in suites]
+        worst_text = f"{w['gap']['estimate']:+.3f} ({w['suite']})"
+        if w["not_run"]:
+            worst_text += ", not run on " + ", ".join(w["not_run"])
+        print(f"| {rule} | " + " | ".join(row) + f" | {worst_text} |")
     if args.out:
-        args.out.write_text(json.dumps({"suites": cells, "moonshot": verdicts}, indent=1) + "\n")
+        args.out.write_text(json.dumps({"suites": cells, "moonshot": verdicts,
+                                        "best": bests, "worst_gap": worst,
+                                        "to_best": {s: {r: g.__dict__ for r, g in by.items()}
+                                                    for s, by in gaps.items()}},
+                                       indent=1) + "\n")
         print(f"\nwrote {args.out}")
     return 0
 

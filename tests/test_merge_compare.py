@@ -45,8 +45,11 @@ CDS = [(0.55, 0.25), (0.65, 0.2), (0.6, 0.3)]
 
 
 def test_merged_verdicts_are_the_reports_own(tmp_path, write_run):
-    whole = json.loads(_compare_dir(tmp_path, write_run, "whole",
-                                    {"none": NONE, "full": FULL, "cds": CDS}).read_text())
+    whole_json = _compare_dir(tmp_path, write_run, "whole",
+                              {"none": NONE, "full": FULL, "cds": CDS})
+    whole = json.loads(whole_json.read_text())
+    assert "| full | " in (whole_json.parent / "compare.md").read_text().split(
+        "gap to the best arm")[1]  # the report's table of it
     a = _compare_dir(tmp_path, write_run, "first", {"none": NONE, "full": FULL})
     b = _compare_dir(tmp_path, write_run, "later", {"cds": CDS})
     out = tmp_path / "merged.json"
@@ -63,6 +66,12 @@ def test_merged_verdicts_are_the_reports_own(tmp_path, write_run):
         want["protection"]["cds"]["gain_over_full"]
     assert merged["protection"]["cds"]["gain_verdict"] == "cds > full"
     assert np.isclose(merged["arms"]["cds"]["estimate"], want["arms"]["cds"]["auc"]["estimate"])
+    # the gap to the best arm: cds (mean 0.425) is the best of the three, in both
+    assert merged["best"] == want["best"] == "cds"
+    assert merged["to_best"] == want["to_best"]
+    assert merged["to_best"]["cds"] == {"estimate": 0.0, "low": 0.0, "high": 0.0}
+    assert merged["to_best"]["none"] == want["pairs"]["none - cds"]["ci"]
+    assert merged["to_best"]["full"] == want["pairs"]["full - cds"]["ci"]
 
 
 def test_it_refuses_plans_that_differ(tmp_path, write_run, capsys):

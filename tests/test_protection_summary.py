@@ -82,3 +82,45 @@ def test_bad_arguments_name_the_fix(tmp_path):
     (tmp_path / "c.json").write_text(json.dumps({"arms": {}}))
     with pytest.raises(SystemExit, match="merge_compare.py A/compare.json"):
         summary.main([f"x={tmp_path / 'c.json'}"])
+
+
+def _ci(estimate, low, high):
+    return {"estimate": estimate, "low": low, "high": high}
+
+
+def test_the_gap_to_a_suites_best_arm_takes_the_merged_interval_and_counts_the_baselines(
+        tmp_path, capsys):
+    # none-2x is the best arm of s1: a sharing rule is judged against it, not against full
+    s1 = _merged({"none": 0.70, "none-2x": 0.85, "full": 0.80, "cds": 0.84},
+                 {"full": "protects", "cds": "protects"})
+    s1["pairs"] = {"none-2x - full": {"ci": _ci(0.05, 0.01, 0.09)},
+                   "cds - none-2x": {"ci": _ci(-0.01, -0.03, 0.01)},
+                   "none - none-2x": {"ci": _ci(-0.15, -0.2, -0.1)}}
+    s2 = _merged({"none": 0.70, "full": 0.80, "cds": 0.77},
+                 {"full": "protects", "cds": "protects"})
+    s2["pairs"] = {"full - cds": {"ci": _ci(0.03, 0.0, 0.06)},
+                   "none - full": {"ci": _ci(-0.1, -0.12, -0.08)}}
+    best, gaps = summary.suite_gaps(s1)
+    assert best == "none-2x"
+    assert gaps["full"].__dict__ == _ci(-0.05, -0.09, -0.01)  # the stored pair, negated
+    assert gaps["cds"].__dict__ == _ci(-0.01, -0.03, 0.01)
+    assert gaps["none-2x"].__dict__ == _ci(0.0, 0.0, 0.0)
+    files = []
+    for name, doc in (("s1", s1), ("s2", s2)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(doc))
+        files.append(f"{name}={tmp_path / name}.json")
+    out = tmp_path / "summary.json"
+    summary.main(files + ["--out", str(out)])
+    written = json.loads(out.read_text())
+    assert written["best"] == {"s1": "none-2x", "s2": "full"}
+    # full's worst is s1 (0.05 behind as many own-data updates), cds's is s2 (0.03 behind full)
+    assert written["worst_gap"]["full"]["suite"] == "s1"
+    assert written["worst_gap"]["cds"] == {"suite": "s2", "gap": _ci(-0.03, -0.06, 0.0),
+                                          "not_run": []}
+    assert "| cds | -0.010 [-0.030, 0.010] | -0.030 [-0.060, 0.000] | -0.030 (s2) |" \
+        in capsys.readouterr().out
+
+
+def test_a_rule_not_run_on_a_suite_has_its_worst_gap_over_the_others():
+    gaps = {"s1": {"r": summary.agg.CI(-0.02, -0.04, 0.0)}, "s2": {}}
+    assert summary.worst_gaps(gaps)["r"]["not_run"] == ["s2"]

@@ -21,7 +21,7 @@ from otshare.config import TrainConfig
 from otshare import sharing as sharing_rules
 from otshare.sharing import RULES, RuleEntry, ShareDecision, decide
 from otshare.sharing.align import AlignRule
-from otshare.train import loop, replay, train
+from otshare.train import replay, train
 from otshare.train.tasks import make_task_env
 from otshare.config import parse_task
 

@@ -179,6 +179,19 @@ def _protection(doc: Doc, verdicts: Judgement, tasks: Sequence[str]) -> dict:
     return data
 
 
+def _to_best(doc: Doc, verdicts: Judgement) -> tuple[str | None, dict]:
+    """The table of every arm's mean AUC minus the best arm's (the baselines are candidates
+    for the best too); the best arm's name and those gaps (for JSON)."""
+    if verdicts.best is None:
+        return None, {}
+    rows = [(name, _cell(gap)) for name, gap in verdicts.to_best.items()]
+    doc.table(("rule", f"AUC - {verdicts.best}'s [95% CI]"), rows,
+              f"gap to the best arm of this comparison ({verdicts.best}, the highest mean AUC, "
+              "baselines included): how far each rule is from it; over several suites the worst "
+              "such gap is a rule's verdict across suites (scripts/protection_summary.py)")
+    return verdicts.best, {name: gap.__dict__ for name, gap in verdicts.to_best.items()}
+
+
 # --------------------------------------------------------------------------- figures
 def _plot_arms(doc: Doc, root: Path, arms: dict[str, ArmResults], tasks: Sequence[str],
                title: str, prefix: str = "") -> None:
@@ -280,6 +293,7 @@ def compare_sections(doc: Doc, root: Path, plan: dict, arms: dict[str, ArmResult
         data["alone"] = {name: a.as_json() for name, a in verdicts.alone.items()}
     data["baseline"] = verdicts.baseline
     data["protection"] = _protection(doc, verdicts, tasks)
+    data["best"], data["to_best"] = _to_best(doc, verdicts)
     data["profiles"] = plot_profiles(doc, root, aucs, figure_prefix)
     weights = plot_weights(doc, root, arms, tasks, group_ids, figure_prefix)
     if weights:

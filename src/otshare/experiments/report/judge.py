@@ -10,9 +10,10 @@ table that shows ``full - none`` and one that shows ``none - full`` give the sam
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +31,8 @@ from otshare.experiments.report.alone import (
 from otshare.experiments.report.pairs import diff_or_point, pair_of
 from otshare.experiments.report.verdicts import MIN_SEEDS, not_computed, protects
 
-__all__ = ["Judgement", "Protection", "judge", "protection_of", "rule_of", "sharing_updates_of"]
+__all__ = ["Judgement", "Protection", "gaps_to_best", "judge", "protection_of", "rule_of",
+           "sharing_updates_of", "worst_gap"]
 
 
 def rule_of(name: str) -> str:
@@ -95,19 +97,53 @@ def protection_of(name: str, auc: np.ndarray, none_auc: np.ndarray,
     return Protection(per_task, verdict, shown, gain, gain_verdict)
 
 
+def gaps_to_best(means: Mapping[str, float],
+                 diff: Callable[[str, str], agg.CI]) -> tuple[str, dict[str, agg.CI]]:
+    """The best arm of a suite (the highest mean AUC, ``means``: arm -> mean AUC; the first of
+    a tie) and every arm's mean AUC minus the best's with its CI (``diff(a, b)``: the CI of
+    ``a - b``; the best's own gap is exactly 0). Every arm counts as a candidate for the best,
+    the baselines ``none`` and ``none-Mx`` included: where as many own-data updates explain a
+    sharing gain, the best of a suite is the matched baseline.
+
+    >>> d = {("a", "b"): agg.CI(0.1, 0.0, 0.2)}
+    >>> diff = lambda x, y: d.get((x, y)) or agg.CI(-d[y, x].estimate, -d[y, x].high,
+    ...                                              -d[y, x].low)
+    >>> best, gaps = gaps_to_best({"a": 0.9, "b": 0.8}, diff)
+    >>> best, gaps["b"].format(1), gaps["a"].format(1)
+    ('a', '-0.1 [-0.2, -0.0]', '0.0 [0.0, 0.0]')
+    """
+    best = max(means, key=lambda name: means[name])
+    return best, {name: agg.CI(0.0, 0.0, 0.0) if name == best else diff(name, best)
+                  for name in means}
+
+
+def worst_gap(gaps: Mapping[str, agg.CI]) -> tuple[str, agg.CI]:
+    """The suite (``gaps``: suite -> a rule's gap to that suite's best, over the suites the rule
+    ran on) where a rule's gap to the best is largest (the lowest estimate), with that gap.
+
+    >>> worst_gap({"swap": agg.CI(-0.03, -0.05, -0.01), "traps": agg.CI(0.0, 0.0, 0.0)})
+    ('swap', CI(estimate=-0.03, low=-0.05, high=-0.01))
+    """
+    suite = min(gaps, key=lambda name: gaps[name].estimate)
+    return suite, gaps[suite]
+
+
 @dataclass(frozen=True)
 class Judgement:
     """What :func:`judge` finds: ``pairs`` (``"x - y"`` -> (difference, verdict)), ``alone``
     (each sharing rule against training alone), the ``matched`` baseline's name (None without
     one; ``none`` itself where a sharing round makes no more updates than ``none``), the
-    protection table's ``baseline`` (None without a ``none`` arm) and ``protection`` (every arm
-    but the two baselines)."""
+    protection table's ``baseline`` (None without a ``none`` arm), ``protection`` (every arm
+    but the two baselines), the ``best`` arm and every arm's gap to it (``to_best``,
+    :func:`gaps_to_best`)."""
 
     pairs: dict[str, tuple[agg.CI, str]]
     alone: dict[str, Alone]
     matched: str | None
     baseline: str | None
     protection: dict[str, Protection]
+    best: str | None = None
+    to_best: dict[str, agg.CI] = dataclasses.field(default_factory=dict)
 
 
 def _negated(ci: agg.CI) -> agg.CI:
@@ -144,4 +180,6 @@ def judge(aucs: Mapping[str, np.ndarray], tasks: Sequence[str],
             other = None if full is None or n == full else aucs[full]
             protection[n] = protection_of(n, aucs[n], aucs[baseline], other, tasks,
                                           full or "full")
-    return Judgement(pairs, alone, matched, baseline, protection)
+    best, to_best = (gaps_to_best({n: float(np.mean(a)) for n, a in aucs.items()}, diff)
+                     if len(names) > 1 else (None, {}))
+    return Judgement(pairs, alone, matched, baseline, protection, best, to_best)
