@@ -16,7 +16,7 @@ from otshare import checks
 from otshare.agents.config import DQNConfig, PPOConfig, SACConfig, updates_due
 from otshare.agents.registry import LEARNERS
 from otshare.errors import UserError
-from otshare.sharing import RULES, AlignConfig, CDSConfig, OTConfig, check_rule
+from otshare.sharing import RULES, AgreeConfig, AlignConfig, CDSConfig, OTConfig, check_rule
 from otshare.sharing.labels import REWARD_LABELS
 
 __all__ = ["TaskSpec", "TrainConfig", "parse_groups", "parse_task", "config_json", "config_to_dict",
@@ -153,6 +153,8 @@ class TrainConfig:
     """Options of the cds rule."""
     align: AlignConfig = AlignConfig()
     """Options of the align rule."""
+    agree: AgreeConfig = AgreeConfig()
+    """Options of the agree rule."""
     sac: SACConfig = SACConfig()
     """Discrete-SAC hyper-parameters (thesis Table 4.5)."""
     ppo: PPOConfig = PPOConfig()

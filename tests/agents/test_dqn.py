@@ -63,6 +63,8 @@ def test_loss_and_target_match_a_float64_recomputation(double, dueling, huber, a
     _, metrics = dqn.update(state, batch, w, jax.random.key(0))
     assert float(metrics["q_loss"]) == pytest.approx(np.mean(w * per), rel=1e-5)
     assert float(metrics["target_q"]) == pytest.approx(np.mean(y), rel=1e-5, abs=1e-6)
+    # the TD errors a rule reads (needs td_errors) are the same errors, per row
+    np.testing.assert_allclose(dqn.td_errors(state, batch), err, rtol=1e-4, atol=1e-5)
 
 
 def _loss(state, params, batch, w):

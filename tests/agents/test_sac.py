@@ -374,3 +374,23 @@ def test_update_vmaps_over_agents():
     for a, b, c in zip(jax.tree.leaves(s0), jax.tree.leaves(vstate), jax.tree.leaves(states[1])):
         np.testing.assert_allclose(b[0], a, rtol=1e-5, atol=1e-6)
         np.testing.assert_array_equal(b[1], c)
+
+
+@pytest.mark.parametrize("discount", [False, True])
+def test_td_errors_are_the_rows_of_the_first_critics_loss(discount):
+    # mean(delta ** 2) is the qf1 loss the update reports (before its step), so delta is the
+    # error of Q1 against the very target its loss fits, row by row
+    config = sac.SACConfig(hidden_sizes=(16,), batch_size=B)
+    state = sac.init(jax.random.key(0), SPEC, config)
+    for s in range(3):  # the target critics apart from the online ones
+        state, _ = sac.update(state, make_batch(10 + s), np.ones(B, np.float32), jax.random.key(s))
+    batch = make_batch(1)
+    if discount:
+        batch = batch._replace(discount=np.full(B, 0.5, np.float32))
+    delta = np.asarray(sac.td_errors(state, batch), np.float64)
+    _, metrics = sac.update(state, batch, np.ones(B, np.float32), jax.random.key(0))
+    assert np.mean(delta ** 2) == pytest.approx(float(metrics["qf1_loss"]), rel=1e-5)
+    # a row's reward moves its target and so its error, one for one, and no other row's
+    moved = batch._replace(reward=batch.reward + np.eye(B, dtype=np.float32)[2])
+    shift = np.asarray(sac.td_errors(state, moved), np.float64) - delta
+    np.testing.assert_allclose(shift, -np.eye(B)[2], atol=1e-5)

@@ -104,6 +104,14 @@ def _batch_of(buffers, task: int) -> sac.Batch:
                      rep(d.terminated))
 
 
+def _after_self_update(before, buffers, i: int):
+    """Task ``i``'s learner after the round's self update: SAC's update on its own batch from
+    its state at the evaluation ``before``."""
+    state = _one_task(before.learners, i)
+    state, _ = sac.update(state, _batch_of(buffers, i), np.ones(B, np.float32), jax.random.key(0))
+    return state
+
+
 def _assert_same_state(got, want, rtol=1e-5, atol=1e-6):
     for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
         np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=rtol, atol=atol)
@@ -338,9 +346,7 @@ def test_per_sample_weights_reach_the_share_update(stub, tmp_path):
     stub(w, measures=False)
     before, after = _run(_config(2), tmp_path / "run")
     for i in range(2):
-        state = _one_task(before.learners, i)
-        state, _ = sac.update(state, _batch_of(after.buffers, i), np.ones(B, np.float32),
-                              jax.random.key(0))
+        state = _after_self_update(before, after.buffers, i)
         want, _ = sac.update(state, _batch_of(after.buffers, 1 - i), w[i].astype(np.float32),
                              jax.random.key(0))
         _assert_same_state(_one_task(after.learners, i), want)
@@ -360,9 +366,7 @@ def test_q_values_are_the_receivers_critic_after_its_self_update(n, share_with, 
     assert inputs.own.shape == (k * n, 0, 0)  # features are not computed for this rule
     assert len({(int(i), int(j)) for i, j in zip(inputs.receiver, inputs.other)}) == k * n
     for p, (i, j) in enumerate(zip(inputs.receiver, inputs.other)):
-        state = _one_task(before.learners, i)
-        state, _ = sac.update(state, _batch_of(after.buffers, i), np.ones(B, np.float32),
-                              jax.random.key(0))
+        state = _after_self_update(before, after.buffers, i)
         for batch, got in ((_batch_of(after.buffers, i), inputs.q_own[p]),
                            (_batch_of(after.buffers, j), inputs.q_shared[p])):
             q1, _ = sac.q_values(state, batch.obs)
@@ -393,9 +397,7 @@ def test_alignment_is_the_cosine_of_the_receivers_critic_gradients_after_its_sel
     assert len({(int(i), int(j)) for i, j in zip(inputs.receiver, inputs.other)}) == k * n
     buf = after.buffers
     for p, (i, j) in enumerate(zip(inputs.receiver, inputs.other)):
-        state = _one_task(before.learners, i)
-        state, _ = sac.update(state, _batch_of(buf, i), np.ones(B, np.float32),
-                              jax.random.key(0))
+        state = _after_self_update(before, buf, i)
         g_own = _flat_critic_grad(state, _batch_of(buf, i))
         want = _cos(g_own, _flat_critic_grad(state, _relabelled_batch(buf, j, i, mode)))
         assert inputs.align_share[p] == pytest.approx(want, abs=2e-5)
@@ -404,6 +406,31 @@ def test_alignment_is_the_cosine_of_the_receivers_critic_gradients_after_its_sel
         if mode != "source":  # the label changes the gradient
             plain = _cos(g_own, _flat_critic_grad(state, _batch_of(buf, j)))
             assert abs(plain - want) > 1e-3  # far beyond the 2e-5 above
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n, share_with, mode", [(2, "random", "relabel"), (3, "all", "zero")])
+def test_td_errors_are_the_receivers_critic_after_its_self_update_on_the_labelled_rows(
+        n, share_with, mode, stub, tmp_path):
+    # pair p = s * n + i: receiver i's TD errors, after its self update, on its own batch and
+    # on its partner's batch as the share update sees it (with the run's reward label)
+    rule = stub([1.0] * n, needs=frozenset({"td_errors"}))
+    before, after = _run(_config(n, share_with=share_with, share_reward=mode), tmp_path / "run")
+    (inputs,) = rule.inputs
+    k = n - 1 if share_with == "all" else 1
+    assert inputs.own.shape == (k * n, 0, 0) and inputs.q_own is None  # only what it needs
+    assert inputs.align_share is None
+    assert len({(int(i), int(j)) for i, j in zip(inputs.receiver, inputs.other)}) == k * n
+    buf = after.buffers
+    for p, (i, j) in enumerate(zip(inputs.receiver, inputs.other)):
+        state = _after_self_update(before, buf, i)
+        shared = _relabelled_batch(buf, j, i, mode)
+        np.testing.assert_allclose(inputs.td_own[p], sac.td_errors(state, _batch_of(buf, i)),
+                                   rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(inputs.td_shared[p], sac.td_errors(state, shared),
+                                   rtol=1e-5, atol=1e-6)
+        plain = np.asarray(sac.td_errors(state, _batch_of(buf, j)))
+        assert np.abs(plain - np.asarray(inputs.td_shared[p])).max() > 1e-3  # the label counts
 
 
 @pytest.mark.slow

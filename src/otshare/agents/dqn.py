@@ -50,8 +50,8 @@ from otshare.agents.networks import (
 from otshare.errors import UserError
 
 __all__ = ["Batch", "DQNConfig", "DQNState", "METRIC_NAMES", "act", "advantage_learning",
-           "critic_grad", "epsilon", "init", "params_tree", "q_values", "restore", "td_target",
-           "update", "update_body"]
+           "critic_grad", "epsilon", "init", "params_tree", "q_values", "restore", "td_errors",
+           "td_target", "update", "update_body"]
 
 METRIC_NAMES: tuple[str, ...] = ("q_loss", "q_values", "target_q", "epsilon")
 """The metrics :func:`update` returns, in this order."""
@@ -233,6 +233,15 @@ def critic_grad(state: DQNState, batch: Batch) -> jax.Array:
     weight = check_batch(batch, jnp.ones(batch.action.shape[:1]), state.spec)
     loss_fn, _ = _td_loss(state, batch, weight)
     return jax.grad(lambda p: loss_fn(p)[0])(state.q_params)
+
+
+def td_errors(state: DQNState, batch: Batch) -> jax.Array:
+    """The TD error on every row of ``batch``, ``Q(s, a) - y`` (B,), with ``y`` the target of
+    the TD loss (module docstring; for rules that need ``td_errors``,
+    :mod:`otshare.train.round`)."""
+    weight = check_batch(batch, jnp.ones(batch.action.shape[:1]), state.spec)
+    loss_fn, target = _td_loss(state, batch, weight)
+    return loss_fn(state.q_params)[1] - target
 
 
 def update_body(state: DQNState, batch: Batch, weight: jax.Array, key: jax.Array):

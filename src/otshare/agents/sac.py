@@ -72,6 +72,7 @@ __all__ = [
     "update",
     "update_body",
     "critic_grad",
+    "td_errors",
     "soft_target",
     "critic_loss",
     "actor_loss",
@@ -340,14 +341,13 @@ def act(state: SACState, obs: jax.Array, key: jax.Array, greedy: bool | jax.Arra
 
 
 # --------------------------------------------------------------------------- the update
-def _critic_loss_fn(state: SACState, batch: Batch, weight: jax.Array):
-    """``q_loss_fn({"qf1": ..., "qf2": ...}) -> (L_Q, (L_1, L_2))``: the twin critics' weighted
-    loss (:func:`critic_loss`) on ``batch`` against the soft target (:func:`soft_target`) from
-    the target critics and the current policy at ``s'``."""
+def _batch_target(state: SACState, batch: Batch) -> jax.Array:
+    """The soft target ``y`` (B,) of ``batch`` (:func:`soft_target`) from the target critics
+    and the current policy at ``s'``."""
     config, spec = state.config, state.spec
     actor_net, qf_net = _actor(spec, config), _qf(spec, config)
     next_logits = actor_net.apply(state.actor_params, batch.next_obs)
-    next_target = soft_target(
+    return soft_target(
         jax.nn.softmax(next_logits),
         jax.nn.log_softmax(next_logits),
         qf_net.apply(state.qf1_target_params, batch.next_obs),
@@ -357,6 +357,13 @@ def _critic_loss_fn(state: SACState, batch: Batch, weight: jax.Array):
         jnp.exp(state.log_alpha) if config.entropy_backup else 0.0,
         config.gamma if batch.discount is None else batch.discount.astype(jnp.float32),
     )
+
+
+def _critic_loss_fn(state: SACState, batch: Batch, weight: jax.Array):
+    """``q_loss_fn({"qf1": ..., "qf2": ...}) -> (L_Q, (L_1, L_2))``: the twin critics' weighted
+    loss (:func:`critic_loss`) on ``batch`` against the soft target (:func:`_batch_target`)."""
+    qf_net = _qf(state.spec, state.config)
+    next_target = _batch_target(state, batch)
 
     def q_loss_fn(q_params):
         qf1_loss, qf2_loss = critic_loss(
@@ -378,6 +385,16 @@ def critic_grad(state: SACState, batch: Batch) -> dict:
     weight = check_batch(batch, jnp.ones(batch.action.shape[:1]), state.spec)
     q_params = {"qf1": state.qf1_params, "qf2": state.qf2_params}
     return jax.grad(lambda p: _critic_loss_fn(state, batch, weight)(p)[0])(q_params)
+
+
+def td_errors(state: SACState, batch: Batch) -> jax.Array:
+    """The first critic's TD error on every row of ``batch``, ``Q1(s, a) - y`` (B,), with
+    ``y`` the soft target its loss is trained towards (:func:`critic_loss`; for rules that
+    need ``td_errors``, :mod:`otshare.train.round`)."""
+    check_batch(batch, jnp.ones(batch.action.shape[:1]), state.spec)
+    q1, _ = q_values(state, batch.obs)
+    q1_a = jnp.take_along_axis(q1, batch.action[:, None], axis=-1)[:, 0]
+    return q1_a - _batch_target(state, batch)
 
 
 def update_body(state: SACState, batch: Batch, weight: jax.Array, key: jax.Array):

@@ -47,12 +47,14 @@ class ShareDecision(NamedTuple):
     measured: np.ndarray | None = None
 
 
-NEEDS = frozenset({"features", "q_values", "alignment"})
+NEEDS = frozenset({"features", "q_values", "alignment", "td_errors"})
 """What a rule may declare in its ``needs``: ``features``, the state features of the receiver's
 two own batches and of the shared batch; ``q_values``, the receiver's Q on its own batch and on
 the shared batch; ``alignment``, the cosine between the receiver's critic-loss gradient on its
 own batch and on a second own batch, and on the shared batch (with the rewards the share update
-will use). The trainer's providers (:mod:`otshare.train.needs`) compute each."""
+will use); ``td_errors``, the receiver's TD error on every row of its own batch and of the
+shared batch (with the rewards the share update will use). The trainer's providers
+(:mod:`otshare.train.needs`) compute each."""
 
 
 class RuleInputs(NamedTuple):
@@ -76,6 +78,11 @@ class RuleInputs(NamedTuple):
         parameters, after the round's self update; ``own`` is the batch of that self update,
         ``second`` another batch of the receiver's buffer, ``shared`` the shared batch with the
         reward label of the run. None unless the rule needs ``alignment`` this round.
+    td_own, td_shared : float arrays, shape (P, B), or None
+        The receiver's TD error ``Q(s, a) - y`` (the learner's ``td_errors``: its critic
+        against the target it is trained towards) on every row of its own batch (the self
+        update's batch) and of the shared batch with the reward label of the run, after the
+        round's self update. None unless the rule needs ``td_errors`` this round.
     """
 
     receiver: np.ndarray
@@ -88,19 +95,22 @@ class RuleInputs(NamedTuple):
     groups: np.ndarray | None = None
     align_self: np.ndarray | None = None
     align_share: np.ndarray | None = None
+    td_own: np.ndarray | None = None
+    td_shared: np.ndarray | None = None
 
 
 def rule_inputs(own, own_second, shared, receiver=None, other=None, q_own=None, q_shared=None,
-                groups=None, align_self=None, align_share=None) -> RuleInputs:
+                groups=None, align_self=None, align_share=None, td_own=None,
+                td_shared=None) -> RuleInputs:
     """:class:`RuleInputs` with defaults for what is not given: pairs ``(0, 1), (1, 2), ...``,
-    no Q-values or alignments, every task its own group."""
+    no Q-values, alignments or TD errors, every task its own group."""
     pairs = len(own)
     receiver = np.arange(pairs) if receiver is None else np.asarray(receiver)
     other = (receiver + 1) if other is None else np.asarray(other)
     if groups is None:
         groups = np.arange(max(int(receiver.max(initial=0)), int(other.max(initial=0))) + 1)
     return RuleInputs(receiver, other, own, own_second, shared, q_own, q_shared,
-                      np.asarray(groups), align_self, align_share)
+                      np.asarray(groups), align_self, align_share, td_own, td_shared)
 
 
 class Rule(Protocol):

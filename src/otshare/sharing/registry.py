@@ -8,7 +8,7 @@ holding its options, its state and its decision, plus one line in :data:`RULES`.
 from __future__ import annotations
 
 from otshare.errors import UserError
-from otshare.sharing import align, cds, constant, oracle, ot
+from otshare.sharing import agree, align, cds, constant, oracle, ot
 from otshare.sharing.protocol import NEEDS, Rule, RuleEntry
 
 __all__ = ["CONSTANT_WEIGHT_RULES", "RECOMMENDED", "RULES", "check_rule", "make_rule",
@@ -23,6 +23,7 @@ RULES: dict[str, RuleEntry] = {
         cds.CDS,
         oracle.ORACLE,
         align.ALIGN,
+        agree.AGREE,
     )
 }
 

@@ -21,7 +21,8 @@ from otshare.train.steps import to_batch
 if TYPE_CHECKING:
     from otshare.train.round import RoundContext
 
-__all__ = ["PROVIDERS", "Draw", "feature_field", "feature_values", "rule_inputs_for"]
+__all__ = ["LABELLED_NEEDS", "PROVIDERS", "Draw", "feature_field", "feature_values",
+           "rule_inputs_for"]
 
 
 class Draw(NamedTuple):
@@ -91,11 +92,25 @@ def provide_alignment(state, ctx: RoundContext, draw: Draw, share_batches) -> di
     return {"align_self": np.tile(cos_self, k), "align_share": cos_share.T.reshape(k * n)}
 
 
+def provide_td_errors(state, ctx: RoundContext, draw: Draw, share_batches) -> dict:
+    """``td_own``, ``td_shared``: the receivers' TD errors (after this round's self update) on
+    every row of their own batch (the self update's) and of the labelled shared batches
+    ``share_batches``."""
+    k, n = draw.partners, state.n_tasks
+    td = np.asarray(ctx.steps.td_errors(state.learners, draw.batch, share_batches))
+    return {"td_own": np.tile(td[:, 0], (k, 1)),
+            "td_shared": td[:, 1:].transpose(1, 0, 2).reshape(k * n, -1)}
+
+
 PROVIDERS: dict[str, Callable[..., dict]] = {
     "features": provide_features,
     "q_values": provide_q_values,
     "alignment": provide_alignment,
+    "td_errors": provide_td_errors,
 }
+LABELLED_NEEDS = frozenset({"alignment", "td_errors"})
+"""The needs measured on the shared batches with the run's reward label (the rows the share
+update will see), so that the round labels them before the rule runs."""
 """``need -> provider(state, ctx, draw, share_batches) -> {RuleInputs field: value}``."""
 
 

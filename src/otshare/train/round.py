@@ -45,7 +45,7 @@ from otshare.sharing.labels import Relabel, label_shared
 from otshare.sharing.protocol import Rule, ShareDecision
 from otshare.train.acting import act_and_store
 from otshare.train.buffer import Transitions, sample
-from otshare.train.needs import Draw, rule_inputs_for
+from otshare.train.needs import LABELLED_NEEDS, Draw, rule_inputs_for
 from otshare.train.steps import ReplaySteps, to_batch
 
 __all__ = ["RoundContext", "decide", "draw_batches", "labelled_batches", "mixed_batch",
@@ -92,7 +92,7 @@ def update_round(state, ctx: RoundContext) -> dict:
     returns the self updates' metrics (arrays over tasks).
 
     The self and share updates are one fused call, unless the rule needs the learners after
-    their self update (``q_values``, ``alignment``) or its features can be computed while XLA
+    their self update (``q_values``, ``alignment``, ``td_errors``) or its features can be computed while XLA
     works (:func:`~otshare.train.steps.overlap_rule`): then the self update is dispatched first
     and the share updates follow in a second call. With ``share_update="mixed"`` the shared
     rows join the self update's batch (:func:`mixed_batch`)."""
@@ -124,7 +124,7 @@ def _splits(ctx: RoundContext, needs: frozenset) -> bool:
     """Whether the round updates in two calls (:func:`update_round`)."""
     if ctx.share_update == "mixed":  # one update, on own and shared rows: after the rule
         return False
-    return ("q_values" in needs or "alignment" in needs
+    return (bool(needs & {"q_values", "alignment", "td_errors"})
             or ("features" in needs and ctx.overlap))
 
 
@@ -155,7 +155,7 @@ def decide(state, ctx: RoundContext, draw: Draw, needs: frozenset) -> tuple[np.n
     only if some weight is not 0; else None)."""
     k, n = draw.partners, state.n_tasks
     share_batches = None
-    if "alignment" in needs:  # the gradients are taken on the batches the update will see
+    if needs & LABELLED_NEEDS:  # measured on the batches the update will see
         share_batches = labelled_batches(ctx, draw.shared, draw.receivers, k, n)
     inputs = rule_inputs_for(state, ctx, draw, needs, share_batches)
     decision, state.rule_state = ctx.rule(inputs, state.rule_state, state.rng)

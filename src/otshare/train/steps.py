@@ -20,7 +20,7 @@ import numpy as np
 from otshare.train.buffer import Transitions
 
 __all__ = ["ReplaySteps", "alignment_step", "overlap_rule", "q_values_step", "replay_steps",
-           "stack", "to_batch"]
+           "stack", "td_errors_step", "to_batch"]
 
 
 def stack(trees: list) -> Any:
@@ -38,6 +38,7 @@ class ReplaySteps(NamedTuple):
     weighted_step: Any  # (states, batch, weights, key) -> (states, metrics, key)
     q_values: Any  # (states, own_obs, own_action, shared_obs, shared_action) -> (n, 1 + k, B)
     alignment: Any  # (states, own, second, shared) -> (cos_self (n,), cos_share (n, k))
+    td_errors: Any  # (states, own, shared) -> (n, 1 + k, B)
 
 
 @functools.lru_cache(maxsize=None)
@@ -85,7 +86,7 @@ def replay_steps(learner: ModuleType) -> ReplaySteps:
 
     return ReplaySteps(act_all, jax.jit(self_updates), share_step, jax.jit(share_updates),
                        jax.jit(weighted_updates), q_values_step(learner),
-                       alignment_step(learner))
+                       alignment_step(learner), td_errors_step(learner))
 
 
 def q_values_step(learner: ModuleType):
@@ -109,6 +110,26 @@ def q_values_step(learner: ModuleType):
                                                             shared_obs, shared_action)
 
     return q_values
+
+
+def td_errors_step(learner: ModuleType):
+    """The jitted ``td_errors`` call of :class:`ReplaySteps` for a replay learner's module."""
+
+    @jax.jit
+    def td_errors(states, own, shared):
+        """Each task's TD errors (``learner.td_errors``) on its own batch and on the batches
+        shared with it. ``own`` has leading axes (n, B), ``shared`` (k, n, B); returns (n, 1 +
+        k, B): entry ``[i, 0]`` on task i's own batch, ``[i, 1 + s]`` on its s-th shared
+        batch."""
+
+        def per_task(state, own_b, shared_b):
+            mine = learner.td_errors(state, own_b)
+            theirs = jax.vmap(lambda b: learner.td_errors(state, b))(shared_b)
+            return jnp.concatenate([mine[None], theirs])
+
+        return jax.vmap(per_task, in_axes=(0, 0, 1))(states, own, shared)
+
+    return td_errors
 
 
 def alignment_step(learner: ModuleType):
