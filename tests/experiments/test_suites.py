@@ -121,3 +121,25 @@ def test_relabel_on_the_conflict_suite_needs_one_step_targets_and_says_so():
     # the documented example (docs/compare.md): --sac.n-step 1
     dataclasses.replace(config, share_reward="relabel",
                         sac=dataclasses.replace(config.sac, n_step=1))
+
+
+def test_the_second_held_out_suites_hold_no_task_of_the_six_before_them():
+    earlier = {t for name in ("families", "conflict", "rooms", "swap", "sizes", "traps")
+               for t in get_suite(name).tasks}
+    for name in ("corners", "unequal"):
+        assert not earlier & set(get_suite(name).tasks), name
+
+
+def test_the_corners_suite_is_one_room_with_its_goal_in_three_corners():
+    specs = [parse_task(t) for t in get_suite("corners").tasks]
+    assert len({s.env_id for s in specs}) == 3  # the corner is in the id
+    assert {dict(s.kwargs)["size"] for s in specs} == {9}
+    assert get_suite("corners").groups == ()
+
+
+def test_the_unequal_suite_has_three_families_of_sizes_two_one_one_among_trap_rooms():
+    suite = get_suite("unequal")
+    assert TrainConfig(tasks=suite.tasks, groups=suite.groups).group_ids == (0, 0, 1, 2)
+    specs = [dict(parse_task(t).kwargs) for t in suite.tasks]
+    assert [s["target_color"] for s in specs] == ["red", "red", "green", "blue"]
+    assert all(s["n_goals"] == 3 and s["wrong_goal_ends"] for s in specs)

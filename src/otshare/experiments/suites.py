@@ -29,12 +29,22 @@ name           what, and where it comes from
                8x8) where the goal of the other colour ends the episode unrewarded, targets red
                and green: across families the same step into the same square ends one task
                rewarded and the other not, so shared data with its own rewards should hurt.
+``corners``    held out (second round): three empty 9x9 rooms, the goal in a different corner
+               (top left, top right, bottom right), no groups: the same room and dynamics, so
+               the other tasks' rows help where no goal is in view and mislead where one is.
+``unequal``    held out (second round): three families of unequal size among three-goal
+               trap rooms (red, green, blue goals; another colour's goal ends the episode
+               unrewarded): target red at 7x7 and 8x8, green at 8x8, blue at 8x8. A red task
+               has one helpful partner of three, a green or blue task none.
 =============  ===============================================================================
 
-The held-out suites were defined before any rule was run on them, from tasks that the design
-suites (``families``, ``conflict``, ``rooms``) do not hold (other room sizes, the green target
-among two goals, the bottom-left corner), so that a rule designed and tuned on those is judged
-on tasks it never saw (docs/protection.md).
+The held-out suites were defined before any rule was run on them. ``swap``, ``sizes`` and
+``traps`` hold tasks that the design suites (``families``, ``conflict``, ``rooms``) do not
+(other room sizes, the green target among two goals, the bottom-left corner, the trap rooms).
+``corners`` and ``unequal`` were added once rules had been designed on all six of the others,
+from tasks none of them holds (the 9x9 top corners and the bottom-right corner; three-goal rooms
+with traps). So a rule designed and tuned on the earlier suites is judged on tasks it never saw
+(docs/protection.md).
 
 The suites of otshare's own rooms learn with ``sac-stable`` (Table 4.5's SAC, ``thesis``,
 collapses on them once a room is solved: docs/results/stability-2026-12-18). Pass ``--learner
@@ -140,6 +150,16 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
                          for c in ("red", "green") for n in (7, 8)),
           ("0+1", "2+3"), "sac-stable", 15_000,
           "held out: the other colour's goal is a trap; targets opposite across two families",
+          "otshare (held-out suite, defined before any rule ran on it)"),
+    Suite("corners", tuple(f"OTShare/EmptyRoom-{c}-v0:size=9"
+                           for c in ("TopLeft", "TopRight", "BottomRight")),
+          (), "sac-stable", 12_000,
+          "held out: one empty room, the goal in three corners; rows help where no goal is seen",
+          "otshare (held-out suite, defined before any rule ran on it)"),
+    Suite("unequal", tuple(f"{_MC}:n_goals=3,target_color={c},size={n},wrong_goal_ends=True"
+                           for c, n in (("red", 7), ("red", 8), ("green", 8), ("blue", 8))),
+          ("0+1",), "sac-stable", 15_000,
+          "held out: three families of unequal size (2, 1, 1) among three-goal trap rooms",
           "otshare (held-out suite, defined before any rule ran on it)"),
 )}
 """Every built-in suite by name."""
