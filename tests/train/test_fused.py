@@ -169,11 +169,19 @@ def _weight_for_receiver(target: int) -> FusedRule:
     return FusedRule(decide)
 
 
+def _compiled_update(settings):
+    """``program._update`` of ``settings`` compiled (op by op it takes several times longer)."""
+    def update(learners, buffers, key):
+        return program._update(settings, learners, buffers, key)
+
+    return jax.jit(update)
+
+
 def _updated_learners(settings, seed=0):
     carry = program.init_carry(settings, seed)
     buffers = _tagged_buffers(settings.n_tasks)
-    learners, metrics, log = program._update(settings, carry.learners, buffers,
-                                             jax.random.PRNGKey(9))
+    update = _compiled_update(settings)
+    learners, metrics, log = update(carry.learners, buffers, jax.random.PRNGKey(9))
     return learners, log
 
 
@@ -193,10 +201,11 @@ def test_the_share_update_learns_from_the_partner_s_batch_not_its_own():
     settings = fused_settings(_config())
     buffers = _tagged_buffers(2)
     carry = program.init_carry(settings, 0)
-    learners, _, _ = program._update(settings, carry.learners, buffers, jax.random.PRNGKey(9))
+    update = _compiled_update(settings)
+    learners, _, _ = update(carry.learners, buffers, jax.random.PRNGKey(9))
     same = buffers._replace(data=buffers.data._replace(
         obs=jnp.stack([buffers.data.obs[0]] * 2), next_obs=jnp.stack([buffers.data.obs[0]] * 2)))
-    other, _, _ = program._update(settings, carry.learners, same, jax.random.PRNGKey(9))
+    other, _, _ = update(carry.learners, same, jax.random.PRNGKey(9))
     assert not np.array_equal(np.asarray(jax.tree.leaves(learners.qf1_params)[0][1]),
                               np.asarray(jax.tree.leaves(other.qf1_params)[0][1]))
 
@@ -211,10 +220,11 @@ def test_the_evaluation_equals_the_host_evaluation_on_fixed_rooms_with_a_greedy_
                             "OTShare/EmptyRoom-TopRight-v0:size=5"), eval_episodes=2,
                      eval_greedy=True, groups=())
     settings = fused_settings(config)
+    compiled = jax.jit(lambda learners, key: program._evaluate(settings, learners, key))
     for seed in range(6):  # initial learners of several seeds: some reach a goal, some not
         learners = program.init_carry(settings, seed).learners
         want_ret, want_succ = evaluate(learners, config)
-        got_ret, got_succ = program._evaluate(settings, learners, jax.random.PRNGKey(seed))
+        got_ret, got_succ = compiled(learners, jax.random.PRNGKey(seed))
         np.testing.assert_allclose(np.asarray(got_ret), want_ret, atol=1e-6)
         np.testing.assert_array_equal(np.asarray(got_succ), want_succ)
 
@@ -225,7 +235,8 @@ def test_the_compiled_evaluation_equals_an_episode_loop_for_a_trained_learner():
     settings = fused_settings(config)
     act = jax.jit(settings.learner.act)
     learners = program.init_carry(settings, 1).learners
-    returns, successes = program._evaluate(settings, learners, jax.random.PRNGKey(2))
+    returns, successes = jax.jit(lambda ls, k: program._evaluate(settings, ls, k))(
+        learners, jax.random.PRNGKey(2))
 
     for i, room in enumerate(settings.rooms):
         step = jax.jit(lambda state, action, room=room: jax_rooms.step(room, state, action))
@@ -374,8 +385,20 @@ def test_an_update_hands_the_rule_the_receiver_s_rows_and_the_partner_s(share_wi
                                       share_with=share_with, groups=()))
     settings = dataclasses.replace(settings, rule=FusedRule(_tag_check, frozenset({"features"})))
     carry = program.init_carry(settings, 0)
-    _, _, log = program._update(settings, carry.learners, _tagged_buffers(3),
-                                jax.random.PRNGKey(2))
+    update = _compiled_update(settings)
+    _, _, log = update(carry.learners, _tagged_buffers(3), jax.random.PRNGKey(2))
     receivers, others, weight = (np.asarray(x) for x in log[:3])
     assert (receivers != others).all()
     np.testing.assert_array_equal(weight, np.ones_like(weight))
+
+
+def test_runs_that_differ_only_outside_the_program_share_one_compiled_program():
+    from otshare.sharing import CDSConfig
+    from otshare.train.fused.run import program_for
+
+    first = program_for(_config(sharing="cds"))
+    assert program_for(_config(sharing="cds", seed=4, total_steps=2 * 60, eval_every=20,
+                               engine="fused")) is first
+    other = program_for(_config(sharing="cds", cds=CDSConfig(quantile=0.25)))
+    assert other is not first  # a rule option is in the program
+    assert program_for(_config(sharing="cds", eval_episodes=3)) is not first

@@ -13,6 +13,7 @@ Each seed's records go to its own run folder, which can be resumed alone.
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from typing import Any
 
@@ -27,8 +28,10 @@ from otshare.seeds import eval_key_seed
 from otshare.sharing.registry import rule_entry
 from otshare.train import checkpoint
 from otshare.train.fused.choice import fused_reason, uses_fused
+from otshare.config import config_json
 from otshare.train.fused.program import (
     Carry,
+    Program,
     Settings,
     build_program,
     init_carries,
@@ -41,8 +44,15 @@ from otshare.train.tasks import make_task_env
 from otshare.train.window import Window, new_window, window_rows
 from otshare.train.writers import Callback, ProgressWriter, make_writers
 
-__all__ = ["FusedState", "fused_reason", "fused_settings", "load_fused", "run_fused",
-           "save_fused", "uses_fused"]
+__all__ = ["FusedState", "fused_reason", "fused_settings", "load_fused", "program_for",
+           "run_fused", "save_fused", "uses_fused"]
+
+PROGRAMS_KEPT = 4
+"""How many compiled programs a process keeps (:func:`program_for`)."""
+NOT_IN_PROGRAM = ("seed", "total_steps", "eval_every", "engine")
+"""The config fields :func:`fused_settings` does not read: the seed (the carry's), the budget and
+the evaluation schedule (the host loop's window lengths), the engine."""
+_programs: dict[str, Program] = {}
 
 
 def fused_settings(config) -> Settings:
@@ -60,6 +70,20 @@ def fused_settings(config) -> Settings:
         rule=entry.fused(entry.options(config)), skip_share=entry.constant_weight == 0.0,
         groups=tuple(config.group_ids), share_with=config.share_with,
         eval_episodes=config.eval_episodes, eval_greedy=config.eval_greedy)
+
+
+def program_for(config) -> Program:
+    """The compiled program of ``config``'s settings, built once per process for all runs whose
+    configs differ only in what the program does not hold (:data:`NOT_IN_PROGRAM`): a worker
+    that trains several jobs of one rule, a run resumed in the process that started it. The
+    :data:`PROGRAMS_KEPT` last ones are kept."""
+    data = config_json(config)
+    key = json.dumps({k: v for k, v in data.items() if k not in NOT_IN_PROGRAM}, sort_keys=True)
+    if key not in _programs:
+        if len(_programs) >= PROGRAMS_KEPT:
+            _programs.pop(next(iter(_programs)))  # the oldest
+        _programs[key] = build_program(fused_settings(config))
+    return _programs[key]
 
 
 @dataclasses.dataclass
@@ -131,8 +155,8 @@ def run_fused(configs: list, paths: list[RunPaths], states: list[FusedState | No
     from otshare.train.progress import TrainProgress, describe
 
     config = configs[0]
-    settings = fused_settings(config)
-    program = build_program(settings)
+    program = program_for(config)
+    settings = program.settings
     labels = [s.label for s in config.task_specs]
     if any(s is None for s in states):
         carry = init_carries(settings, [c.seed for c in configs])
