@@ -44,6 +44,10 @@ gradients on their own, a second own and the shared (labelled) batch, and the sh
 ``align@8`` measures those gradients every 8th round only and reuses each pair's last cosines
 between (``--align.every 8``), so 7 rounds in 8 cost what a ``full`` round does.
 
+And for ``agree``: its round makes the self update, then the receivers' TD errors on their own
+and the shared (labelled) batches (forward passes of the critics and the policy), the
+per-sample quantile on the host, and the share updates.
+
 Targets: ``ot`` adds at most 10% to a ``full`` sharing round, for 2 and for 6 tasks (reported for
 both settings); so do ``cds`` and ``relabel`` (issue 12), and ``align`` (issue 18).
 """
@@ -73,7 +77,7 @@ from sac_update import machine, result_header, write_result  # noqa: E402
 TARGET = 0.10
 
 
-ARMS = ("full", "ot", "ot@partners", "cds", "full+relabel", "align", "align@8")
+ARMS = ("full", "ot", "ot@partners", "cds", "full+relabel", "align", "align@8", "agree")
 """The rules timed; ``full`` is the baseline of every ratio. ``align@M`` is the rule with
 ``--align.every M`` (the gradients measured every M-th round), ``ot@partners`` the ot rule
 with ``--ot.normalise partners``."""
@@ -185,7 +189,8 @@ def measure_all(quick: bool) -> list[dict]:
 
 def run_pinned_child(quick: bool) -> list[dict]:
     """The same measurement in a child process pinned to one CPU, as a sweep worker runs."""
-    cmd = [sys.executable, __file__, "--pinned-child"] + (["--quick"] if quick else [])
+    cmd = ([sys.executable, __file__, "--pinned-child", "--arms", ",".join(ARMS)]
+           + (["--quick"] if quick else []))
     out = subprocess.run(cmd, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -237,13 +242,18 @@ def print_table(res: dict) -> None:
 
 
 def main() -> None:
+    global ARMS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smoke run (< 1 min)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/sharing_overhead.json"))
     parser.add_argument("--exp-rule", action="store_true",
                         help="EXPERIMENT: time the rule loop against a batched prototype and exit")
     parser.add_argument("--pinned-child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--arms", default=",".join(ARMS),
+                        help="the rules to time, comma-separated (full and ot always): "
+                             + ", ".join(ARMS))
     args = parser.parse_args()
+    ARMS = tuple(dict.fromkeys(["full", "ot"] + args.arms.split(",")))
     if args.pinned_child:  # before JAX starts: XLA sizes its thread pool from the allowed CPUs
         os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})
         print(json.dumps(measure_all(args.quick)))
