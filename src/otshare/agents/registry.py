@@ -12,9 +12,9 @@ A learner is a module of pure functions on typed state (``otshare.agents.sac``,
     ``q_values(state, obs) -> (Q1, Q2)`` (for rules that need them, e.g. cds),
     ``critic_grad(state, batch)`` (the critic loss's gradient, for rules that need
     ``alignment``, e.g. align), ``td_errors(state, batch)`` (the critic's TD error per row,
-    for rules that need ``td_errors``, e.g. agree), ``Batch`` and ``METRIC_NAMES``, and optionally ``restore(states)``
-    (a checkpoint's stacked states, written by an earlier otshare, in the module's current layout;
-    :func:`restore_states`); its hyper-parameters are a subclass of
+    for rules that need ``td_errors``, e.g. agree), ``Batch`` and ``METRIC_NAMES``, and
+    optionally ``restore(states)`` (a checkpoint's stacked states, written by an earlier
+    otshare, in the module's current layout; :func:`restore_states`); its hyper-parameters are a subclass of
     :class:`~otshare.agents.config.ReplaySettings` (the buffer, batch, warm-up, replay ratio,
     envs per task, n-step, count bonus and discount).
 ``rollout`` (on-policy; each task alone, no sharing)

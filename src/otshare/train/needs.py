@@ -108,10 +108,11 @@ PROVIDERS: dict[str, Callable[..., dict]] = {
     "alignment": provide_alignment,
     "td_errors": provide_td_errors,
 }
+"""``need -> provider(state, ctx, draw, share_batches) -> {RuleInputs field: value}``."""
+
 LABELLED_NEEDS = frozenset({"alignment", "td_errors"})
 """The needs measured on the shared batches with the run's reward label (the rows the share
 update will see), so that the round labels them before the rule runs."""
-"""``need -> provider(state, ctx, draw, share_batches) -> {RuleInputs field: value}``."""
 
 
 def rule_inputs_for(state, ctx: RoundContext, draw: Draw, needs: frozenset,

@@ -92,9 +92,9 @@ def update_round(state, ctx: RoundContext) -> dict:
     returns the self updates' metrics (arrays over tasks).
 
     The self and share updates are one fused call, unless the rule needs the learners after
-    their self update (``q_values``, ``alignment``, ``td_errors``) or its features can be computed while XLA
-    works (:func:`~otshare.train.steps.overlap_rule`): then the self update is dispatched first
-    and the share updates follow in a second call. With ``share_update="mixed"`` the shared
+    their self update (``q_values``, ``alignment``, ``td_errors``) or its features can be
+    computed while XLA works (:func:`~otshare.train.steps.overlap_rule`): then the self update
+    is dispatched first and the share updates follow in a second call. With ``share_update="mixed"`` the shared
     rows join the self update's batch (:func:`mixed_batch`)."""
     draw = draw_batches(state, ctx)
     if draw.partners == 0:  # one task: nothing to share
