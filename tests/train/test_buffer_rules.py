@@ -111,7 +111,7 @@ def test_none_and_full_rules():
                                   [0.0, 0.0])
     np.testing.assert_array_equal(decide(make_rule("full"), rule_inputs(x, x, x), rng).weight,
                                   [1.0, 1.0])
-    assert set(RULES) == {"none", "full", "ot", "cds", "oracle", "align"}
+    assert set(RULES) == {"none", "full", "ot", "cds", "oracle", "align", "agree"}
     with pytest.raises(ValueError, match="sharing rule must be one of"):
         make_rule("half")
 
