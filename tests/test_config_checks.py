@@ -68,15 +68,13 @@ def test_a_task_listed_twice_is_refused():
     assert len(set(s.label for s in kept.task_specs)) == 2
 
 
-def test_relabel_needs_one_step_targets_of_the_runs_own_learner():
-    """The check reads the learner's own n_step: DQN's 3-step rows cannot be relabelled either
-    (a check of SAC's n_step alone let them through)."""
+def test_relabel_takes_n_step_targets_of_either_learner():
+    """n-step rows keep each summed step's record, so the receiver's reward function can
+    recompute their return (otshare.sharing.labels): the n-step learners' runs relabel too."""
     from otshare.agents.config import DQNConfig
 
-    with pytest.raises(ValueError, match=r"relabel needs one-step targets \(--dqn.n-step 1\)"):
-        TrainConfig(tasks=ROOMS, algo="dqn", share_reward="relabel", dqn=DQNConfig(n_step=3))
-    TrainConfig(tasks=ROOMS, algo="dqn", share_reward="relabel", dqn=DQNConfig(n_step=1))
-    TrainConfig(tasks=ROOMS, algo="dqn", share_reward="source", sac=SACConfig(n_step=3))
+    TrainConfig(tasks=ROOMS, algo="dqn", share_reward="relabel", dqn=DQNConfig(n_step=3))
+    TrainConfig(tasks=ROOMS, algo="sac", share_reward="relabel", sac=SACConfig(n_step=3))
 
 
 @pytest.mark.parametrize("episodes", [0, -1])

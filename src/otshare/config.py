@@ -202,10 +202,6 @@ class TrainConfig:
         parse_groups(self.groups, self.tasks)  # raises on a bad group
         learner = LEARNERS[self.algo]
         hp = learner.hyper(self)
-        if self.share_reward == "relabel" and learner.shares and hp.n_step > 1:
-            raise UserError(
-                f"share_reward=relabel needs one-step targets (--{self.algo}.n-step 1): an "
-                "n-step return stored for the source task cannot be relabelled step by step")
         if not learner.shares and self.sharing != "none":
             raise UserError(
                 f"{self.algo} trains each task alone and shares nothing: give --sharing none "

@@ -112,15 +112,12 @@ def test_the_held_out_sizes_suite_is_one_task_at_three_sizes_in_one_group():
     assert len({dict(s.kwargs)["size"] for s in specs}) == 3
 
 
-def test_relabel_on_the_conflict_suite_needs_one_step_targets_and_says_so():
+def test_relabel_on_the_conflict_suite_keeps_its_n_step_targets():
     import dataclasses
 
     config = get_suite("conflict").train_config()  # checked on construction
-    with pytest.raises(ValueError, match=r"relabel needs one-step targets \(--sac.n-step 1\)"):
-        dataclasses.replace(config, share_reward="relabel")
-    # the documented example (docs/compare.md): --sac.n-step 1
-    dataclasses.replace(config, share_reward="relabel",
-                        sac=dataclasses.replace(config.sac, n_step=1))
+    assert config.sac.n_step > 1
+    dataclasses.replace(config, share_reward="relabel")  # checked again: accepted
 
 
 def test_the_second_held_out_suites_hold_no_task_of_the_six_before_them():

@@ -170,3 +170,65 @@ def test_multicolor_relabel_uses_the_rooms_own_horizon():
     r, d = _reward_for(red)(info)
     np.testing.assert_allclose(r, [1 - 0.9 * 20 / 50, 1 - 0.9 * 45 / 50], rtol=1e-6)
     np.testing.assert_array_equal(d, [1, 1])
+
+
+# --------------------------------------------------------------------------- n-step rows
+def _record_fn(rewards: dict, ends: dict):
+    """A reward function over records holding a step id ``k``: reward ``rewards[k]``,
+    terminal iff ``k in ends``."""
+    def fn(info):
+        k = np.asarray(info["k"]).astype(int)
+        return (np.vectorize(lambda v: rewards.get(v, 0.0))(k).astype(np.float32),
+                np.isin(k, list(ends)).astype(np.float32))
+    return fn
+
+
+def test_n_step_rows_are_relabelled_step_by_step_and_cut_at_the_receivers_end():
+    # three rows of 3 slots; the receiver rewards steps 1..9 with k / 10 and ends on step 5
+    fn = _record_fn({k: k / 10 for k in range(1, 10)}, ends={5})
+    relabel = Relabel(("k",), (1,), (fn,))
+    g = 0.5
+    info = np.array([[[1, 2, 3], [4, 5, 6], [7, 8, 0]]], np.float32)  # slot j: step j's record
+    steps = np.array([[3, 3, 2]])  # the last row holds 2 steps (cut where its source's ended)
+    r, d = label_shared("relabel", np.zeros((1, 3)), np.zeros((1, 3)), info, np.array([0]),
+                        relabel, steps, g)
+    np.testing.assert_allclose(r[0], [0.1 + g * 0.2 + g * g * 0.3,  # three steps, no end
+                                      0.4 + g * 0.5,  # ends at its second step: the third cut
+                                      0.7 + g * 0.8],  # slot 2 is past its steps: not read
+                               rtol=1e-6)
+    np.testing.assert_array_equal(d[0], [0, 1, 0])
+    with pytest.raises(ValueError, match="need their steps"):
+        label_shared("relabel", np.zeros((1, 3)), np.zeros((1, 3)), info, np.array([0]),
+                     relabel)
+
+
+@pytest.mark.parametrize("task", ["OTShare/Room-Left-v0",
+                                  "OTShare/MultiColorRoom-v0:n_goals=3,target_color=blue",
+                                  "OTShare/MultiColorRoom-v0:n_goals=2,wrong_goal_ends=True"])
+def test_a_rooms_reward_function_gives_its_own_n_step_returns_back(task):
+    # the buffer keeps each summed step's record in its slot; the task's own reward function on
+    # them must give the stored return and termination back, bit for bit
+    from otshare.train.buffer import Transitions, add, init_buffers
+
+    n_step, gamma, steps = 3, 0.99, 3000
+    env = _room(task)
+    relabel = relabel_spec([env], [task], [env.reset(seed=0)[1]])
+    buf = init_buffers(1, steps, (1,), np.float32, info_width=n_step * relabel.width)
+    rng = np.random.default_rng(2)
+    for _ in range(steps):
+        _, r, term, trunc, info = env.step(int(rng.integers(3)))
+        step = Transitions(obs=np.zeros((1, 1), np.float32), action=np.zeros(1, np.int32),
+                           reward=np.array([r], np.float32), next_obs=np.zeros((1, 1), np.float32),
+                           terminated=np.array([term], np.float32),
+                           position=np.zeros((1, 2), np.float32),
+                           info=record_info(info, relabel)[None])
+        buf = add(buf, step, np.array([term or trunc]), n_step, gamma)
+        if term or trunc:
+            env.reset()
+    d = buf.data
+    assert d.terminated.sum() >= 3 and set(np.unique(d.steps)) == {1, 2, 3}
+    assert (d.reward > 0).sum() >= 3 * 2  # rewarded steps, each summed into several rows
+    got_r, got_d = label_shared("relabel", d.reward, d.terminated, d.info, np.array([0]),
+                                relabel, d.steps, gamma)
+    np.testing.assert_array_equal(got_r, d.reward)
+    np.testing.assert_array_equal(got_d, d.terminated)

@@ -215,6 +215,56 @@ def test_n_step_batches_bootstrap_with_gamma_to_the_m(stub, tmp_path, monkeypatc
     assert checked >= {1, 3}  # returns of full length and ones cut by an episode end
 
 
+@pytest.mark.slow
+def test_n_step_shared_rows_are_relabelled_with_the_receivers_n_step_return(stub, tmp_path,
+                                                                            monkeypatch):
+    # the one update round sees the final buffer: every shared sample is a stored row of the
+    # partner, and with --share-reward relabel its reward must be the receiver's reward function
+    # summed over the row's steps (discounted, cut where the receiver's episode would end)
+    stub([0.5, 0.5], measures=False)
+    seen = []
+    real_steps = replay.replay_steps
+
+    def with_spy(module):
+        steps = real_steps(module)
+
+        def spy(states, batch, shared, weights, key):
+            seen.append(jax.device_get(shared))
+            return steps.share_step(states, batch, shared, weights, key)
+
+        return steps._replace(share_step=spy)
+
+    monkeypatch.setattr(replay, "replay_steps", with_spy)
+    monkeypatch.setattr(replay, "overlap_rule", lambda: False)
+    gamma = 0.9
+    config = TrainConfig(tasks=tasks(2), sharing="stub", seed=2, total_steps=2 * 12,
+                         eval_every=12, eval_episodes=1, share_reward="relabel",
+                         sac=sac.SACConfig(buffer_size=64, batch_size=32, learning_starts=12,
+                                           n_step=3, gamma=gamma))
+    (state,) = _run(config, tmp_path / "run")
+    d = state.buffers.data
+    assert d.info.shape[-1] == 3  # one record (t) per summed step
+    (shared,) = seen
+    checked = set()
+    for receiver in range(2):
+        for j in range(shared.obs.shape[2]):
+            task, episode, step, _ = shared.obs[0, receiver, j]
+            assert task == 1 - receiver
+            (row,) = np.nonzero((d.obs[int(task)] == shared.obs[0, receiver, j]).all(-1))[0]
+            m = int(d.steps[int(task), row])
+            want_r, want_d = 0.0, 0.0
+            for k in range(m):  # the steps summed in the row end at t = step + 1 + k
+                r, ends = relabelled(receiver, step + 1 + k)
+                want_r += gamma**k * float(r)
+                if ends:
+                    want_d = 1.0
+                    break
+            assert shared.reward[0, receiver, j] == pytest.approx(want_r, rel=1e-6)
+            assert shared.terminated[0, receiver, j] == want_d
+            checked.add((m, want_d))
+    assert {(3, 0.0), (3, 1.0)} <= checked  # full returns, and ones cut by the receiver's end
+
+
 # --------------------------------------------------------------------------- the share update
 @pytest.mark.slow
 @pytest.mark.parametrize("overlap", [True, False])

@@ -116,8 +116,17 @@ def label_shared(
     info: np.ndarray,
     receivers: np.ndarray,
     relabel: Relabel | None = None,
+    steps: np.ndarray | None = None,
+    gamma: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The reward and termination the receivers learn from on shared transitions.
+
+    An n-step row (``info`` with ``n`` records of the relabel width, one per step summed,
+    :mod:`otshare.train.buffer`) is relabelled step by step: with the receiver's ``(r_j, d_j)``
+    for its ``steps`` records, the reward is ``sum_{j <= J} gamma^j r_j`` and the row is
+    terminal iff some ``d_j`` is, ``J`` being the first such step (else the last): a return cut
+    where the receiver's episode would end. Where it is not cut, the row's stored ``next_obs``
+    and ``steps`` give the bootstrap, as for the source task.
 
     Parameters
     ----------
@@ -130,6 +139,10 @@ def label_shared(
         The receiving task of each row.
     relabel : Relabel
         Needed for ``relabel``.
+    steps : int array, shape (m, B)
+        Rewards summed per row; needed for ``relabel`` of n-step rows.
+    gamma : float
+        The discount of the n-step returns.
 
     Returns
     -------
@@ -150,10 +163,37 @@ def label_shared(
         raise UserError(f"share_reward must be one of {', '.join(REWARD_LABELS)}; got {mode!r}")
     if relabel is None:
         raise UserError("share_reward='relabel' needs the run's Relabel (relabel_spec)")
+    slots = info.shape[-1] // relabel.width if relabel.width else 1
+    if slots > 1 and steps is None:
+        raise ValueError("n-step rows (info of several records) need their steps to relabel")
+    records = info.reshape(info.shape[:-1] + (slots, relabel.width))
     new_r, new_d = np.empty_like(reward), np.empty_like(terminated)
     for task in np.unique(receivers):
         rows = receivers == task
-        r, d = relabel.reward_fns[int(task)](_unpack(info[rows], relabel))
-        new_r[rows] = np.broadcast_to(np.asarray(r, np.float32), new_r[rows].shape)
-        new_d[rows] = np.broadcast_to(np.asarray(d, np.float32), new_d[rows].shape)
+        r, d = relabel.reward_fns[int(task)](_unpack(records[rows], relabel))
+        shape = new_r[rows].shape + (slots,)
+        r = np.broadcast_to(np.asarray(r, np.float32), shape)
+        d = np.broadcast_to(np.asarray(d, np.float32), shape)
+        if slots == 1:
+            new_r[rows], new_d[rows] = r[..., 0], d[..., 0]
+        else:
+            new_r[rows], new_d[rows] = _n_step_return(r, d, np.asarray(steps)[rows], gamma)
     return new_r, new_d
+
+
+def _n_step_return(r: np.ndarray, d: np.ndarray, steps: np.ndarray,
+                   gamma: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(return, terminated)`` of rows with per-step rewards and ends ``r, d`` (shape
+    ``batch + (n,)``) of which the first ``steps`` are real: the sum is cut after the first end.
+    The terms are added in the buffer's order and precision (``float32(gamma**j) * r_j``), so
+    a task's own reward function gives back its stored return bit for bit."""
+    ret = np.zeros(r.shape[:-1], np.float32)
+    live = np.ones(r.shape[:-1], bool)  # no end before step j, and step j is real
+    ended = np.zeros(r.shape[:-1], bool)
+    for j in range(r.shape[-1]):
+        live &= j < steps
+        ret = np.where(live, ret + np.float32(gamma**j) * r[..., j], ret)
+        step_ends = live & (d[..., j] != 0)
+        ended |= step_ends
+        live &= ~step_ends
+    return ret.astype(np.float32), ended.astype(np.float32)

@@ -35,7 +35,7 @@ def act_and_store(state, ctx: RoundContext) -> None:
     reward = np.zeros(m, np.float32)
     terminated = np.zeros(m, np.float32)
     new_pos = np.empty_like(state.pos)
-    info_rec = np.zeros((m, state.buffers.data.info.shape[-1]), np.float32)
+    info_rec = np.zeros((m, relabel.width if relabel is not None else 0), np.float32)
     ended = np.zeros(m, bool)
     for k, env in enumerate(state.envs):
         o, r, term, trunc, info = env.step(int(actions[k]))

@@ -14,6 +14,11 @@ episode end (termination or truncation) stops the extension, so a return never c
 and a truncated one still bootstraps from the true last observation. The newest ``n - 1`` rows of
 an open episode hold shorter returns until the following steps arrive; sampling them gives a
 valid ``m``-step target with ``m < n``.
+
+A run that relabels shared rows with n-step returns keeps every step's relabel record: the
+``info`` field then has ``n`` slots of the record's width, slot ``j`` holding the record of step
+``t + j`` (zeros past ``steps``), so that a receiver's reward function can recompute the whole
+return (:func:`otshare.sharing.labels.label_shared`).
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ class Transitions(NamedTuple):
     ``position`` is the agent's cell (x, y) before the step, kept for position-based distances.
     ``info`` is the step's record of the ``info`` entries a receiving task's reward function reads
     to relabel the transition (:func:`otshare.sharing.labels.record_info`); width 0 unless the
-    run relabels.
+    run relabels, and in a buffer of n-step rows ``n`` such records, one per step summed.
     """
 
     obs: np.ndarray
@@ -131,11 +136,19 @@ def add(buffers: ReplayBuffers, step: Transitions, ended: np.ndarray | None = No
     ``step.steps`` is ignored (a new row holds one step). With ``n_step > 1``, ``ended``
     (one flag per env) says which envs' episodes ended with this step, and the step also extends
     the returns of the open rows of the same env before it (see the module docstring).
+    ``step.info`` holds one record per env; a buffer whose ``info`` is ``n_step`` times wider
+    keeps it in the slot of its step (slot 0 of the new row, slot ``j`` of the row ``j`` steps
+    before).
     """
     c, cap = buffers.cursor, buffers.capacity
     n = step.action.shape[0] // streams
     rows = (c + np.arange(streams)) % cap
+    width = step.info.shape[-1]
+    slotted = n_step > 1 and width > 0 and buffers.data.info.shape[-1] == n_step * width
     for name, field, value in zip(Transitions._fields, buffers.data, step):
+        if name == "info" and slotted:
+            value = np.concatenate([value, np.zeros((value.shape[0], (n_step - 1) * width),
+                                                    value.dtype)], axis=1)
         if name != "steps":
             field[:, rows] = value.reshape((n, streams) + value.shape[1:])
     d = buffers.data
@@ -151,6 +164,8 @@ def add(buffers: ReplayBuffers, step: Transitions, ended: np.ndarray | None = No
             d.next_obs[task, row] = step.next_obs[env]
             d.terminated[task, row] = step.terminated[env]
             d.steps[task, row] = j + 1
+            if slotted:
+                d.info[task, row, j * width:(j + 1) * width] = step.info[env]
         opened = np.where(np.asarray(ended, bool), 0, np.minimum(opened + 1, n_step - 1))
     return ReplayBuffers(d, min(buffers.size + streams, cap), (c + streams) % cap, opened)
 

@@ -218,7 +218,8 @@ def labelled_batches(ctx: RoundContext, shared: Transitions, receivers: np.ndarr
     """The ``k * n`` shared batches with the run's reward label (:func:`label_shared`), as the
     learner's batch with leading axes (k, n)."""
     reward, terminated = label_shared(ctx.share_reward, shared.reward, shared.terminated,
-                                      shared.info, receivers, ctx.relabel)
+                                      shared.info, receivers, ctx.relabel, shared.steps,
+                                      ctx.gamma)
     labelled = shared._replace(reward=reward, terminated=terminated)
     return to_batch(ctx.learner,
                     Transitions(*(f.reshape((k, n) + f.shape[1:]) for f in labelled)), ctx.gamma)

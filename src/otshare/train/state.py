@@ -97,7 +97,8 @@ def init_state(config, relabel: Relabel | None) -> tuple[RunState, list[str]]:
     key, *init_keys = jax.random.split(key, n + 1)
     learners = stack([module.init(k, spec, hp) for k in init_keys])
     buffers = init_buffers(n, hp.buffer_size, obs_space.shape, obs_space.dtype,
-                           info_width=relabel.width if relabel else 0, streams=streams)
+                           info_width=relabel.width * hp.n_step if relabel else 0,
+                           streams=streams)  # n-step rows keep each step's record
     state = RunState(
         agent_step=0,
         learners=learners,
