@@ -23,6 +23,7 @@ import numpy as np
 
 def label_rates(run_dir: Path) -> np.ndarray:
     """(n, n, 2): ``[i, j]`` = (source, relabel) rewarded fraction of task j's buffer for receiver i."""
+    from otshare.agents.registry import learner_of
     from otshare.config import load_config
     from otshare.sharing.labels import label_shared, relabel_spec
     from otshare.train.checkpoint import read_buffers
@@ -37,13 +38,14 @@ def label_rates(run_dir: Path) -> np.ndarray:
     envs = [make_task_env(s) for s in config.task_specs]
     relabel = relabel_spec(envs, list(config.tasks), [e.reset(seed=0)[1] for e in envs])
     n, size = len(envs), int(buffers.size)  # the tasks' buffers fill in step
+    gamma = learner_of(config).hyper(config).gamma  # n-step rows are relabelled step by step
     out = np.zeros((n, n, 2))
     for j in range(n):
         reward, info = buffers.data.reward[j, :size], buffers.data.info[j, :size]
-        terminated = buffers.data.terminated[j, :size]
+        terminated, steps = buffers.data.terminated[j, :size], buffers.data.steps[j, :size]
         for i in range(n):
             r, _ = label_shared("relabel", reward[None], terminated[None], info[None],
-                                np.array([i]), relabel)
+                                np.array([i]), relabel, steps[None], gamma)
             out[i, j] = (np.mean(reward > 0), np.mean(r[0] > 0))
     return out
 
