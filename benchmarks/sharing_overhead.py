@@ -10,7 +10,7 @@ It prints a table and writes ``benchmarks/results/sharing_overhead.json``.
 What is timed: rounds of the *real trainer loop*, ``otshare.train.replay.run_replay``, nothing re-implemented
 and nothing subtracted. For each number of tasks (2 and 6, the thesis's multi-colour tasks of
 ``otshare.experiments.presets.multicolor_task_labels``, default ``SACConfig``: batch 256, buffer
-10k, learning_starts 400) two run states are built with ``state.init_state``, one with
+10k, learning_starts 400; one-step returns unless ``--n-step N``) two run states are built with ``state.init_state``, one with
 ``sharing="full"`` and one with ``sharing="ot"`` (default ``OTConfig``: sliced SW_1 on the
 flattened observations, 50 fresh directions per update, host NumPy), identical otherwise (same
 seed). Each is first advanced past ``learning_starts`` plus a few update rounds (this compiles the
@@ -81,9 +81,13 @@ ARMS = ("full", "ot", "ot@partners", "cds", "full+relabel", "align", "align@8", 
 """The rules timed; ``full`` is the baseline of every ratio. ``align@M`` is the rule with
 ``--align.every M`` (the gradients measured every M-th round), ``ot@partners`` the ot rule
 with ``--ot.normalise partners``."""
+N_STEP = 1
+"""The learner's n-step returns (``--n-step``; 1 is SACConfig's default, ``sac-stable`` takes 3:
+relabelling then recomputes each row's return from its summed steps' records)."""
 
 
 def _config(n_tasks: int, arm: str, agent_steps: int):
+    from otshare.agents.config import SACConfig
     from otshare.config import TrainConfig
     from otshare.experiments.presets import multicolor_task_labels
 
@@ -96,7 +100,8 @@ def _config(n_tasks: int, arm: str, agent_steps: int):
     labels = multicolor_task_labels(n_tasks)
     return TrainConfig(tasks=labels, sharing=rule, share_reward=label or "source", seed=0,
                        total_steps=agent_steps * n_tasks, eval_every=10**9, eval_episodes=1,
-                       align=AlignConfig(every=every), ot=OTConfig(normalise=normalise))
+                       align=AlignConfig(every=every), ot=OTConfig(normalise=normalise),
+                       sac=SACConfig(n_step=N_STEP))
 
 
 def rule_host_time(n_tasks: int, repeats: int) -> dict:
@@ -189,8 +194,8 @@ def measure_all(quick: bool) -> list[dict]:
 
 def run_pinned_child(quick: bool) -> list[dict]:
     """The same measurement in a child process pinned to one CPU, as a sweep worker runs."""
-    cmd = ([sys.executable, __file__, "--pinned-child", "--arms", ",".join(ARMS)]
-           + (["--quick"] if quick else []))
+    cmd = ([sys.executable, __file__, "--pinned-child", "--arms", ",".join(ARMS),
+            "--n-step", str(N_STEP)] + (["--quick"] if quick else []))
     out = subprocess.run(cmd, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -214,7 +219,9 @@ def run(quick: bool) -> dict:
         **result_header("sharing_overhead", "python benchmarks/sharing_overhead.py", quick),
         "method": "RunState.elapsed growth over segments of replay.run_replay (loop body only; the "
                   "evaluation/checkpoint at segment end excluded), full and ot interleaved",
-        "tasks": "multicolor_task_labels(n), default SACConfig and OTConfig, share_with=random",
+        "tasks": "multicolor_task_labels(n), default SACConfig (n_step below) and OTConfig, "
+                 "share_with=random",
+        "n_step": N_STEP,
         "cases": cases,
         "targets": targets,
     }
@@ -242,7 +249,7 @@ def print_table(res: dict) -> None:
 
 
 def main() -> None:
-    global ARMS
+    global ARMS, N_STEP
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smoke run (< 1 min)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/sharing_overhead.json"))
@@ -252,7 +259,10 @@ def main() -> None:
     parser.add_argument("--arms", default=",".join(ARMS),
                         help="the rules to time, comma-separated (full and ot always): "
                              + ", ".join(ARMS))
+    parser.add_argument("--n-step", type=int, default=N_STEP,
+                        help="the learner's n-step returns (sac-stable: 3)")
     args = parser.parse_args()
+    N_STEP = args.n_step
     ARMS = tuple(dict.fromkeys(["full", "ot"] + args.arms.split(",")))
     if args.pinned_child:  # before JAX starts: XLA sizes its thread pool from the allowed CPUs
         os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})
