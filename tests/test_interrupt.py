@@ -79,9 +79,17 @@ def test_a_ctrl_c_during_jaxs_import_waits_for_its_end(handler, imported, otshar
     """An exception inside JAX's import can crash the process (its C++ extension runs Python
     code while it initialises: a segmentation fault or an abort at about one Ctrl-C in six,
     0.3 s into `otshare train`). Python's own handler raises there (the second case, which
-    shows that the signal does land inside the import); otshare's waits until JAX is in."""
-    proc = otshare.python("-c", SCRIPT, handler, timeout=120)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    shows that the signal does land inside the import); otshare's waits until JAX is in.
+    Under Python's handler an interrupt inside the import is sometimes lost altogether (seen on
+    a cold disk cache: the script prints "lost"), so that case, the control, is tried up to
+    three times for one interrupt that lands inside the import; otshare's must hold every time.
+    """
+    tries = 1 if handler == "otshare" else 3
+    for _ in range(tries):
+        proc = otshare.python("-c", SCRIPT, handler, timeout=120)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        if proc.stdout.strip() != "lost":
+            break
     assert proc.stdout.strip() == f"interrupted; jax imported: {imported}"
 
 

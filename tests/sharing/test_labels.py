@@ -197,7 +197,7 @@ def test_n_step_rows_are_relabelled_step_by_step_and_cut_at_the_receivers_end():
                                       0.7 + g * 0.8],  # slot 2 is past its steps: not read
                                rtol=1e-6)
     np.testing.assert_array_equal(d[0], [0, 1, 0])
-    with pytest.raises(ValueError, match="need their steps"):
+    with pytest.raises(ValueError, match="need their steps and discount"):
         label_shared("relabel", np.zeros((1, 3)), np.zeros((1, 3)), info, np.array([0]),
                      relabel)
 

@@ -117,7 +117,7 @@ def label_shared(
     receivers: np.ndarray,
     relabel: Relabel | None = None,
     steps: np.ndarray | None = None,
-    gamma: float = 1.0,
+    gamma: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The reward and termination the receivers learn from on shared transitions.
 
@@ -141,8 +141,8 @@ def label_shared(
         Needed for ``relabel``.
     steps : int array, shape (m, B)
         Rewards summed per row; needed for ``relabel`` of n-step rows.
-    gamma : float
-        The discount of the n-step returns.
+    gamma : float or None
+        The discount of the n-step returns; needed with ``steps`` (None: one-step rows).
 
     Returns
     -------
@@ -164,8 +164,9 @@ def label_shared(
     if relabel is None:
         raise UserError("share_reward='relabel' needs the run's Relabel (relabel_spec)")
     slots = info.shape[-1] // relabel.width if relabel.width else 1
-    if slots > 1 and steps is None:
-        raise ValueError("n-step rows (info of several records) need their steps to relabel")
+    if slots > 1 and (steps is None or gamma is None):
+        raise ValueError("n-step rows (info of several records) need their steps and discount "
+                         "to relabel")
     records = info.reshape(info.shape[:-1] + (slots, relabel.width))
     new_r, new_d = np.empty_like(reward), np.empty_like(terminated)
     for task in np.unique(receivers):
