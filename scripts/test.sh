@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The whole test suite. Sets up .venv on first use. Extra arguments go to pytest.
 # On a machine with two or more CPUs the suite runs on two worker processes (pytest-xdist, each
-# test file on one worker so that its module-scoped fixtures are built once): 5.3 min instead of
-# 8.1 min serially on the 2-core machine (docs/testing.md). Give -n 0 (or any -n / -p no:xdist)
+# test file on one worker so that its module-scoped fixtures are built once); docs/testing.md
+# gives the suite's times on the 2-core machine. Give -n 0 (or any -n / -p no:xdist)
 # to choose yourself, e.g. `bash scripts/test.sh -n 0` for one process.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
