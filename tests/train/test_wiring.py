@@ -433,18 +433,27 @@ def _cos(a, b) -> float:
     return float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
 
 
+def _one_round_of_a_need(need: str, n: int, share_with: str, mode: str, stub, tmp_path):
+    """A run of one update round with a stub rule that needs only ``need``: the learners and
+    buffers before and after it, and the rule's inputs, checked to hold every pair once and no
+    batch the rule did not ask for."""
+    rule = stub([1.0] * n, needs=frozenset({need}))
+    before, after = _run(_config(n, share_with=share_with, share_reward=mode), tmp_path / "run")
+    (inputs,) = rule.inputs
+    k = n - 1 if share_with == "all" else 1
+    assert inputs.own.shape == (k * n, 0, 0) and inputs.q_own is None  # only what it needs
+    assert len({(int(i), int(j)) for i, j in zip(inputs.receiver, inputs.other)}) == k * n
+    return before, after, inputs
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("n, share_with, mode", [(2, "random", "relabel"), (3, "all", "source")])
 def test_alignment_is_the_cosine_of_the_receivers_critic_gradients_after_its_self_update(
         n, share_with, mode, stub, tmp_path):
     # pair p = s * n + i: receiver i's critic, after its self update, on its own batch and on
     # its partner's batch as the share update sees it (with the run's reward label)
-    rule = stub([1.0] * n, needs=frozenset({"alignment"}))
-    before, after = _run(_config(n, share_with=share_with, share_reward=mode), tmp_path / "run")
-    (inputs,) = rule.inputs
-    k = n - 1 if share_with == "all" else 1
-    assert inputs.own.shape == (k * n, 0, 0) and inputs.q_own is None  # only what it needs
-    assert len({(int(i), int(j)) for i, j in zip(inputs.receiver, inputs.other)}) == k * n
+    before, after, inputs = _one_round_of_a_need("alignment", n, share_with, mode, stub,
+                                                 tmp_path)
     buf = after.buffers
     for p, (i, j) in enumerate(zip(inputs.receiver, inputs.other)):
         state = _after_self_update(before, buf, i)
@@ -464,13 +473,9 @@ def test_td_errors_are_the_receivers_critic_after_its_self_update_on_the_labelle
         n, share_with, mode, stub, tmp_path):
     # pair p = s * n + i: receiver i's TD errors, after its self update, on its own batch and
     # on its partner's batch as the share update sees it (with the run's reward label)
-    rule = stub([1.0] * n, needs=frozenset({"td_errors"}))
-    before, after = _run(_config(n, share_with=share_with, share_reward=mode), tmp_path / "run")
-    (inputs,) = rule.inputs
-    k = n - 1 if share_with == "all" else 1
-    assert inputs.own.shape == (k * n, 0, 0) and inputs.q_own is None  # only what it needs
+    before, after, inputs = _one_round_of_a_need("td_errors", n, share_with, mode, stub,
+                                                 tmp_path)
     assert inputs.align_share is None
-    assert len({(int(i), int(j)) for i, j in zip(inputs.receiver, inputs.other)}) == k * n
     buf = after.buffers
     for p, (i, j) in enumerate(zip(inputs.receiver, inputs.other)):
         state = _after_self_update(before, buf, i)
